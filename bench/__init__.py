@@ -1,0 +1,1 @@
+"""Benchmarks, run by ``pastel bench <name>``; each prints JSON."""

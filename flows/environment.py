@@ -1,0 +1,45 @@
+"""Prefect's environment for pastel: offline, quiet, embedded by default.
+
+Must run before ``import prefect`` (Prefect captures settings at import).
+Only sets what the user has not set, so ``PREFECT_API_URL`` pointing at a
+real server, or any other override, wins.
+"""
+
+import os
+from pathlib import Path
+
+DEFAULT_WORK_DIR = Path(".pastel")
+
+
+def work_dir_from_env(explicit: Path | None = None) -> Path:
+    """The work folder pastel owns: ``--work``, else ``$PASTEL_HOME``, else ``./.pastel``."""
+    if explicit is not None:
+        return Path(explicit).resolve()
+    return Path(os.environ.get("PASTEL_HOME", DEFAULT_WORK_DIR)).resolve()
+
+
+def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
+    """Set Prefect's defaults under ``work_dir``; returns what it set."""
+    work_dir = Path(work_dir)
+    defaults = {
+        "PREFECT_HOME": str(work_dir / "prefect"),
+        # No telemetry, no analytics: zero non-loopback connections (prefect.md sec. 3).
+        "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+        "DO_NOT_TRACK": "1",
+        "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
+        "PREFECT_LOGGING_LEVEL": "INFO" if verbose else "WARNING",
+        "PREFECT_RESULTS_LOCAL_STORAGE_PATH": str(work_dir / "store" / "prefect" / "results"),
+        # Fewer SQLite lock stalls of the embedded server (prefect.md sec. 3).
+        "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "200",
+        "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_READ_BATCH_SIZE": "50",
+        "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_BATCH_SIZE": "200",
+        "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_READ_BATCH_SIZE": "50",
+        "PREFECT_TASKS_RUNNER_THREAD_POOL_MAX_WORKERS": "4",
+    }
+    applied = {}
+    for key, value in defaults.items():
+        if key not in os.environ:
+            os.environ[key] = value
+            applied[key] = value
+    Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)
+    return applied

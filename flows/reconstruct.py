@@ -1,0 +1,33 @@
+"""``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
+
+Today it ingests and validates the scene; every later stage adds its task
+here, in pipeline order.
+"""
+
+from pathlib import Path
+
+from prefect import flow
+
+from pastel_core.artifacts.report import RunReport
+from pastel_core.fileio.store import StoreSpec
+from pastel_core.params import ReconstructParams
+from pastel_core.scenes.source import describe_scene
+from flows.runner import StageRunner
+from tasks.ingest import ingest
+
+
+@flow(name="reconstruct-scene", flow_run_name="scene-{scene.name}", validate_parameters=True)
+def reconstruct_scene(
+    scene: Path, out: Path, store: StoreSpec, params: ReconstructParams = ReconstructParams()
+) -> RunReport:
+    """Reconstruct one scene; writes ``out/report.json`` and ``out/stages/*.json``."""
+    runner = StageRunner(store, out)
+    source = None
+    try:
+        source = describe_scene(scene)
+        runner.run("ingest", ingest, source, params.ingest, store)
+    except Exception:
+        runner.write_report(Path(scene).name, Path(scene).resolve(),
+                            source.fingerprint if source else None, params, failed=True)
+        raise
+    return runner.write_report(source.name, Path(source.root), source.fingerprint, params, failed=False)

@@ -1,0 +1,86 @@
+"""Run stages inside a flow: bind each task to the store, time it, detect
+cache hits, re-run a stage whose cached manifest points to damaged files, and
+record everything for ``report.json``."""
+
+import datetime as dt
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from prefect import Task, get_run_logger
+from pydantic import BaseModel
+
+import pastel_core
+from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
+from pastel_core.errors import PastelError
+from pastel_core.fileio.atomic import atomic_write_text
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.stages import stage_code_version
+from tasks.caching import bind_to_store
+
+
+def _refs(manifest: BaseModel) -> list:
+    refs = getattr(manifest, "refs", None)
+    return refs() if callable(refs) else []
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}"
+
+
+class StageRunner:
+    """Runs a scene's stages in order and writes the run folder."""
+
+    def __init__(self, store: StoreSpec, out_dir: Path) -> None:
+        self.store_spec = store
+        self.store = ArtifactStore(store)
+        self.out_dir = Path(out_dir)
+        self.records: list[StageRecord] = []
+        self.started = time.perf_counter()
+        self.started_at = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+
+    def run(self, stage: str, task: Task, *args: Any) -> Any:
+        """Run one stage task; returns its manifest or raises its error."""
+        logger = get_run_logger()
+        start = time.perf_counter()
+        state = bind_to_store(task, stage, self.store_spec)(*args, return_state=True)
+        cache_hit = state.name == "Cached"
+        try:
+            manifest = state.result()
+            if cache_hit and not all(self.store.is_intact(r) for r in _refs(manifest)):
+                logger.warning("stage %s: cached result points to missing or altered files; re-running", stage)
+                state = bind_to_store(task, stage, self.store_spec, refresh=True)(*args, return_state=True)
+                cache_hit = False
+                manifest = state.result()
+        except Exception as exc:
+            self.records.append(StageRecord(
+                name=stage, status=StageStatus.FAILED, seconds=time.perf_counter() - start, cache_hit=False,
+                code_version=stage_code_version(stage), error=_one_line(exc)))
+            raise
+        rel = f"stages/{stage}.json"
+        atomic_write_text(self.out_dir / rel, json.dumps(manifest.model_dump(mode="json"), indent=2, sort_keys=True))
+        self.records.append(StageRecord(
+            name=stage, status=StageStatus.CACHED if cache_hit else StageStatus.COMPLETED,
+            seconds=time.perf_counter() - start, cache_hit=cache_hit, manifest=rel,
+            code_version=stage_code_version(stage)))
+        logger.info("stage %s: %s in %.2f s", stage, "cached" if cache_hit else "completed",
+                    time.perf_counter() - start)
+        return manifest
+
+    def write_report(self, scene: str, scene_root: Path, fingerprint: str | None, params: BaseModel,
+                     failed: bool) -> RunReport:
+        report = RunReport(
+            scene=scene, scene_root=str(scene_root), scene_fingerprint=fingerprint,
+            store_root=str(self.store_spec.root), pastel_version=pastel_core.__version__,
+            started_at=self.started_at, seconds=time.perf_counter() - self.started,
+            status="failed" if failed else "completed", stages=tuple(self.records),
+            params=params.model_dump(mode="json"),
+        )
+        atomic_write_text(self.out_dir / "report.json",
+                          json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))
+        return report
+
+
+__all__ = ["StageRunner", "PastelError"]

@@ -1,0 +1,130 @@
+"""Artifact manifests: what each stage produced, where its files are, and
+their frame, shape, dtype and units.
+
+Every model is frozen with ``extra="forbid"`` and carries ``schema_version``;
+arrays never travel between stages, only ``ArtifactRef``s to files in the
+content-addressed store (``pastel_core/fileio/store.py``).
+"""
+
+import enum
+from typing import Literal
+
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+_FROZEN = ConfigDict(frozen=True, extra="forbid")
+
+
+class MediaType(str, enum.Enum):
+    NPY = "npy"
+    NPZ = "npz"
+    PNG = "png"
+    EXR = "exr"
+    PLY = "ply"
+    JSON = "json"
+
+
+class ArtifactRef(BaseModel):
+    """A file in the store, identified by its content."""
+
+    model_config = _FROZEN
+    path: str = Field(description="Path relative to the store root (POSIX), objects/<sha[:2]>/<sha>.<ext>.")
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="SHA-256 of the file's bytes, checked on read.")
+    size_bytes: int = Field(ge=0, description="File size in bytes.")
+    media_type: MediaType = Field(description="File format.")
+    shape: tuple[int, ...] | None = Field(None, description="Array shape, when the file holds one array.")
+    dtype: str | None = Field(None, description="Array dtype (numpy name), when the file holds one array.")
+    meaning: str = Field("", description="What the data is: frame, axes order, units.")
+
+
+class Sim3(BaseModel):
+    """A similarity transform ``b_from_a``: ``x_b = scale * R x_a + t``."""
+
+    model_config = _FROZEN
+    scale: float = Field(gt=0, description="Uniform scale s.")
+    rotation: tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]] = Field(
+        ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), description="Rotation R, row-major."
+    )
+    translation: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Translation t.")
+
+    def matrix(self) -> torch.Tensor:
+        """The 4x4 float64 matrix ``[[s R, t], [0, 1]]``."""
+        out = torch.eye(4, dtype=torch.float64)
+        out[:3, :3] = self.scale * torch.tensor(self.rotation, dtype=torch.float64)
+        out[:3, 3] = torch.tensor(self.translation, dtype=torch.float64)
+        return out
+
+
+class SceneKind(str, enum.Enum):
+    DYCHECK = "dycheck"
+
+
+class SceneSource(BaseModel):
+    """A scene folder on disk and a digest of its content (the cache key)."""
+
+    model_config = _FROZEN
+    schema_version: Literal[1] = 1
+    kind: SceneKind = Field(description="Dataset layout of the folder.")
+    name: str = Field(description="Scene name (the folder name).")
+    root: str = Field(description="Absolute path of the scene folder.")
+    fingerprint: str = Field(pattern=r"^[0-9a-f]{64}$", description="SHA-256 over relative paths, sizes and bytes of every file.")
+    num_files: int = Field(ge=0, description="Files covered by the fingerprint.")
+    total_bytes: int = Field(ge=0, description="Bytes covered by the fingerprint.")
+
+
+class SplitArtifact(BaseModel):
+    """One split of a scene (train, val or beyond) in pastel's conventions."""
+
+    model_config = _FROZEN
+    name: str = Field(description="Split name: train, val or beyond.")
+    item_ids: tuple[str, ...] = Field(description="Dataset frame names, in array order.")
+    time_ids: tuple[int, ...] = Field(description="Integer time index t of each frame.")
+    camera_ids: tuple[int, ...] = Field(description="Physical camera of each frame (DyCheck: 0 train, 1-2 val).")
+    width: int = Field(gt=0, description="Image width in pixels at the scene's factor.")
+    height: int = Field(gt=0, description="Image height in pixels at the scene's factor.")
+    cam_from_world: ArtifactRef = Field(description="npy float64 [N, 4, 4], OpenCV axes, world in metres.")
+    intrinsics: ArtifactRef = Field(description="npy float64 [N, 3, 3], pixels at the scene's factor, centre origin.")
+    rgb: ArtifactRef | None = Field(None, description="npy uint8 [N, H, W, 3], RGB as captured.")
+    depth_m: ArtifactRef | None = Field(None, description="npy float32 [N, H, W], z-depth in metres, 0 = invalid.")
+    dynamic_mask: ArtifactRef | None = Field(None, description="npy bool [N, H, W], True = moving object.")
+    covisible: ArtifactRef | None = Field(None, description="npy bool [N, H, W], True = covisible with training views.")
+    unseen: ArtifactRef | None = Field(None, description="npy bool [N, H, W], True = surface no training frame saw.")
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.item_ids)
+
+
+class IngestStats(BaseModel):
+    model_config = _FROZEN
+    num_train: int = Field(ge=0, description="Training frames ingested.")
+    num_val: int = Field(ge=0, description="Validation frames ingested.")
+    num_beyond: int = Field(ge=0, description="Beyond-view frames ingested (synthetic scenes only).")
+    depth_valid_fraction: float | None = Field(None, ge=0, le=1, description="Fraction of training pixels with depth.")
+    dynamic_fraction: float | None = Field(None, ge=0, le=1, description="Fraction of training pixels on moving objects.")
+
+
+class SceneArtifact(BaseModel):
+    """Output of the ingest stage: a validated scene in pastel's conventions."""
+
+    model_config = _FROZEN
+    schema_version: Literal[1] = 1
+    source: SceneSource
+    factor: int = Field(ge=1, description="Image downscale factor relative to the dataset's 1x (DyCheck evaluates at 2).")
+    fps: float = Field(gt=0, description="Frame rate of the capture.")
+    world_up: tuple[float, float, float] = Field(description="Unit up vector in world coordinates.")
+    normalized_from_world: Sim3 = Field(description="The dataset's normalisation (DyCheck scene.json), recorded, not applied.")
+    near_m: float = Field(gt=0, description="Near plane in world metres.")
+    far_m: float = Field(gt=0, description="Far plane in world metres.")
+    splits: dict[str, SplitArtifact] = Field(description="Splits by name; 'train' always present.")
+    stats: IngestStats
+
+    def refs(self) -> list[ArtifactRef]:
+        """Every file this manifest points to."""
+        out: list[ArtifactRef] = []
+        for split in self.splits.values():
+            for name in ("cam_from_world", "intrinsics", "rgb", "depth_m", "dynamic_mask", "covisible", "unseen"):
+                ref = getattr(split, name)
+                if ref is not None:
+                    out.append(ref)
+        return out

@@ -1,0 +1,41 @@
+"""The run report (``OUT/report.json``): what each stage did, how long it
+took, whether it came from the cache, and where its manifest is."""
+
+import enum
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+_FROZEN = ConfigDict(frozen=True, extra="forbid")
+
+
+class StageStatus(str, enum.Enum):
+    COMPLETED = "completed"
+    CACHED = "cached"
+    FAILED = "failed"
+
+
+class StageRecord(BaseModel):
+    model_config = _FROZEN
+    name: str = Field(description="Stage name.")
+    status: StageStatus = Field(description="completed (ran), cached (reused) or failed.")
+    seconds: float = Field(ge=0, description="Wall time of the stage, including cache look-up.")
+    cache_hit: bool = Field(description="True if the result came from the cache.")
+    manifest: str | None = Field(None, description="Path of the stage's manifest JSON, relative to the run folder.")
+    code_version: str = Field(description="Digest of the stage's pastel_core code (part of its cache key).")
+    error: str | None = Field(None, description="One-line reason when the stage failed.")
+
+
+class RunReport(BaseModel):
+    model_config = _FROZEN
+    schema_version: Literal[1] = 1
+    scene: str = Field(description="Scene name.")
+    scene_root: str = Field(description="Absolute path of the scene folder.")
+    scene_fingerprint: str | None = Field(None, description="Content digest of the scene folder.")
+    store_root: str = Field(description="Artifact store used by the run.")
+    pastel_version: str = Field(description="pastel version that wrote the report.")
+    started_at: str = Field(description="UTC start time, ISO 8601.")
+    seconds: float = Field(ge=0, description="Wall time of the whole run.")
+    status: Literal["completed", "failed"] = Field(description="Overall status.")
+    stages: tuple[StageRecord, ...] = Field(description="Stages in pipeline order.")
+    params: dict = Field(description="The ReconstructParams used, as JSON.")

@@ -1,0 +1,46 @@
+"""Error hierarchy of pastel: every failure a user can cause has a typed error.
+
+Messages show what was found against what was expected and name the file
+involved, so a dataset job can report one clear line per failed scene.
+"""
+
+from pathlib import Path
+
+
+class PastelError(Exception):
+    """Base class of every error pastel raises on purpose."""
+
+
+class ShapeError(PastelError, ValueError):
+    """An array has the wrong shape."""
+
+    def __init__(self, what: str, actual_shape: tuple, expected_shape: str) -> None:
+        self.actual_shape = tuple(actual_shape)
+        self.expected_shape = expected_shape
+        super().__init__(f"{what}: shape {self.actual_shape} but expected {expected_shape}")
+
+
+class ConventionError(PastelError, ValueError):
+    """Input violates a convention (not a rotation, non-unit quaternion, ...)."""
+
+
+class ArtifactError(PastelError):
+    """A stored artifact is missing, altered or malformed."""
+
+    def __init__(self, path: Path | str, problem: str) -> None:
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class SceneError(PastelError):
+    """A scene folder on disk is incomplete or malformed."""
+
+    def __init__(self, path: Path | str, problem: str) -> None:
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class StageError(PastelError):
+    """A pipeline stage could not produce its output."""

@@ -1,0 +1,65 @@
+"""Recognise a scene folder and fingerprint its content.
+
+The fingerprint (SHA-256 over every file's relative path, size and bytes) is
+what the ingest stage's cache key is built from, so editing, adding or
+removing any file of a scene invalidates its cached ingest.
+"""
+
+import hashlib
+import os
+from pathlib import Path
+
+from pastel_core.artifacts.models import SceneKind, SceneSource
+from pastel_core.errors import SceneError
+from pastel_core.fileio import dycheck_layout as layout
+
+_CHUNK = 1 << 22
+
+
+def detect_kind(root: Path) -> SceneKind:
+    """The dataset layout of ``root``.
+
+    Raises:
+        SceneError: if ``root`` is not a folder or no known layout matches.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise SceneError(root, "scene folder does not exist" if not root.exists() else "is not a folder")
+    if layout.dataset_json_path(root).exists() or (root / "camera").is_dir():
+        return SceneKind.DYCHECK
+    raise SceneError(root, "not a recognised scene layout (expected DyCheck iPhone: "
+                           "dataset.json, camera/, splits/, rgb/)")
+
+
+def fingerprint_folder(root: Path) -> tuple[str, int, int]:
+    """``(sha256, num_files, total_bytes)`` over all regular files under root,
+    in sorted relative-path order. Symbolic links to folders are not followed."""
+    root = Path(root)
+    digest = hashlib.sha256()
+    num_files = total = 0
+    entries: list[str] = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames.sort()
+        for name in filenames:
+            entries.append(os.path.relpath(os.path.join(dirpath, name), root))
+    for rel in sorted(entries):
+        path = root / rel
+        if not path.is_file():
+            continue
+        size = path.stat().st_size
+        digest.update(rel.encode("utf-8", "surrogateescape") + b"\0" + str(size).encode() + b"\0")
+        with open(path, "rb") as handle:
+            while chunk := handle.read(_CHUNK):
+                digest.update(chunk)
+        num_files += 1
+        total += size
+    return digest.hexdigest(), num_files, total
+
+
+def describe_scene(root: Path) -> SceneSource:
+    """A ``SceneSource`` for the folder: its kind, name and content digest."""
+    root = Path(root).resolve()
+    kind = detect_kind(root)
+    sha, num_files, total = fingerprint_folder(root)
+    return SceneSource(kind=kind, name=root.name, root=str(root), fingerprint=sha,
+                       num_files=num_files, total_bytes=total)

@@ -1,0 +1,2 @@
+"""Thin Prefect tasks, one per stage: load artifacts, call pastel_core, save,
+return a pydantic manifest."""

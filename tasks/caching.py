@@ -1,0 +1,59 @@
+"""Cache keys that make resuming honest.
+
+A stage's key = its inputs (small manifests carrying content digests, and its
+stage config) + the code version of the ``pastel_core`` packages it runs.
+No ``RUN_ID``: a new run of the same job reuses every completed stage.
+Results and cache records are stored as JSON inside the artifact store, never
+in the user's home directory.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from prefect import Task
+from prefect.cache_policies import INPUTS, CachePolicy
+from prefect.context import TaskRunContext
+
+from pastel_core.fileio.store import StoreSpec
+from pastel_core.stages import stage_code_version
+
+#: Task arguments that say where to write, not what to compute.
+LOCATION_ARGS = ("store",)
+
+
+@dataclass
+class StageCodeVersion(CachePolicy):
+    """Adds a stage's ``pastel_core`` code version to the cache key."""
+
+    stage: str = ""
+
+    def compute_key(self, task_ctx: TaskRunContext, inputs: dict[str, Any],
+                    flow_parameters: dict[str, Any], **kwargs: Any) -> str | None:
+        return f"{self.stage}:{stage_code_version(self.stage)}"
+
+
+def stage_cache_policy(stage: str) -> CachePolicy:
+    policy: CachePolicy = INPUTS
+    for arg in LOCATION_ARGS:
+        policy = policy - arg
+    return policy + StageCodeVersion(stage=stage)
+
+
+def results_dir(store: StoreSpec) -> Path:
+    return Path(store.root) / "prefect" / "results"
+
+
+def cache_keys_dir(store: StoreSpec) -> Path:
+    return Path(store.root) / "prefect" / "cache-keys"
+
+
+def bind_to_store(task: Task, stage: str, store: StoreSpec, refresh: bool = False) -> Task:
+    """The task with its results and cache records kept in ``store``."""
+    return task.with_options(
+        cache_policy=stage_cache_policy(stage).configure(key_storage=cache_keys_dir(store)),
+        result_storage=results_dir(store),
+        result_serializer="json",
+        persist_result=True,
+        refresh_cache=refresh,
+    )

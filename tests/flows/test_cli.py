@@ -1,0 +1,54 @@
+"""The ``pastel`` CLI as a user runs it, in subprocesses."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _pastel(*args, env_extra=None, cwd=ROOT):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env.update(env_extra or {})
+    return subprocess.run([sys.executable, "-m", "flows.cli", *map(str, args)], capture_output=True, text=True,
+                          env=env, cwd=cwd, timeout=600)
+
+
+def test_inspect_scene_json(windmill_meta):
+    result = _pastel("inspect", windmill_meta, "--json")
+    assert result.returncode == 0, result.stderr
+    payload = json.loads(result.stdout)
+    assert payload["kind"] == "scene"
+    assert payload["splits"]["train"]["num_frames"] == 277
+    assert payload["splits"]["val"]["num_frames"] == 419
+
+
+def test_bad_path_is_one_clear_line(tmp_path):
+    result = _pastel("inspect", tmp_path / "nope")
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0
+    assert "nope" in result.stderr and "does not exist" in result.stderr
+
+
+def test_run_twice_then_inspect(tiny_scene, tmp_path):
+    """Embedded server, Prefect home under the work folder, nothing in $HOME."""
+    home = tmp_path / "home"
+    home.mkdir()
+    work = tmp_path / "work"
+    env = {"HOME": str(home), "PASTEL_HOME": str(work)}
+    for name in ("a", "b"):
+        result = _pastel("run", tiny_scene, "--out", tmp_path / name, env_extra=env, cwd=tmp_path)
+        assert result.returncode == 0, result.stderr[-3000:]
+    assert "cached" in result.stdout
+    report = json.loads((tmp_path / "b" / "report.json").read_text())
+    assert [s["cache_hit"] for s in report["stages"]] == [True]
+    assert (work / "prefect" / "prefect.db").exists()
+    assert (work / "store" / "prefect" / "results").is_dir()
+    assert not (home / ".prefect").exists()
+    result = _pastel("inspect", tmp_path / "b", "--json", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    payload = json.loads(result.stdout)
+    assert payload["kind"] == "run"
+    assert payload["manifests"]["ingest"]["stats"]["num_train"] > 0

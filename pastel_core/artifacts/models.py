@@ -96,6 +96,8 @@ class SplitArtifact(BaseModel):
 
 
 class IngestStats(BaseModel):
+    """Counts and fractions measured while ingesting."""
+
     model_config = _FROZEN
     num_train: int = Field(ge=0, description="Training frames ingested.")
     num_val: int = Field(ge=0, description="Validation frames ingested.")

@@ -16,6 +16,8 @@ class StageStatus(str, enum.Enum):
 
 
 class StageRecord(BaseModel):
+    """One stage of a run, as ``report.json`` lists it."""
+
     model_config = _FROZEN
     name: str = Field(description="Stage name.")
     status: StageStatus = Field(description="completed (ran), cached (reused) or failed.")
@@ -27,6 +29,8 @@ class StageRecord(BaseModel):
 
 
 class RunReport(BaseModel):
+    """``OUT/report.json``: one scene's run."""
+
     model_config = _FROZEN
     schema_version: Literal[1] = 1
     scene: str = Field(description="Scene name.")

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import DTypeLike
 from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.models import ArtifactRef, MediaType
@@ -95,7 +96,7 @@ class ArtifactStore:
 
     @contextlib.contextmanager
     def array_writer(
-        self, shape: tuple[int, ...], dtype: np.dtype, meaning: str = ""
+        self, shape: tuple[int, ...], dtype: DTypeLike, meaning: str = ""
     ) -> Iterator[tuple[np.ndarray, list[ArtifactRef]]]:
         """Fill a large array in place (a memory map), bounded memory.
 

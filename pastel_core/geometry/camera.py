@@ -12,13 +12,14 @@ from pastel_core.errors import ShapeError
 
 
 def intrinsics_matrix(
-    fx: float, fy: float, cx: float, cy: float, skew: float = 0.0, dtype: torch.dtype = torch.float64
+    fx: int | float, fy: int | float, cx: int | float, cy: int | float, skew: int | float = 0.0,
+    dtype: torch.dtype = torch.float64,
 ) -> Float[Tensor, "3 3"]:
     """``[[fx, skew, cx], [0, fy, cy], [0, 0, 1]]`` in pixels, centre-of-pixel origin."""
     return torch.tensor([[fx, skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], dtype=dtype)
 
 
-def scale_intrinsics(K: Float[Tensor, "*B 3 3"], factor: float) -> Float[Tensor, "*B 3 3"]:
+def scale_intrinsics(K: Float[Tensor, "*B 3 3"], factor: int | float) -> Float[Tensor, "*B 3 3"]:
     """Intrinsics of the image downscaled by ``factor`` (2 means half size).
 
     Focal lengths and skew divide by ``factor``; the principal point follows
@@ -37,7 +38,7 @@ def scale_intrinsics(K: Float[Tensor, "*B 3 3"], factor: float) -> Float[Tensor,
     return out
 
 
-def scaled_image_size(width: int, height: int, factor: float) -> tuple[int, int]:
+def scaled_image_size(width: int, height: int, factor: int | float) -> tuple[int, int]:
     """Image size after downscaling by ``factor``, rounded as DyCheck does."""
     return int(round(width / factor)), int(round(height / factor))
 
@@ -53,7 +54,7 @@ def pixel_grid(height: int, width: int, dtype: torch.dtype = torch.float32, devi
 
 
 def project(
-    points_in_cam: Float[Tensor, "*B N 3"], K: Float[Tensor, "*B 3 3"], eps: float = 1e-12
+    points_in_cam: Float[Tensor, "*#B N 3"], K: Float[Tensor, "*#B 3 3"], eps: float = 1e-12
 ) -> tuple[Float[Tensor, "*B N 2"], Float[Tensor, "*B N"]]:
     """Project camera-frame points; returns pixel ``uv`` and z-depth.
 
@@ -71,7 +72,7 @@ def project(
 
 
 def unproject(
-    uv: Float[Tensor, "*B N 2"], depth_m: Float[Tensor, "*B N"], K: Float[Tensor, "*B 3 3"]
+    uv: Float[Tensor, "*#B N 2"], depth_m: Float[Tensor, "*#B N"], K: Float[Tensor, "*#B 3 3"]
 ) -> Float[Tensor, "*B N 3"]:
     """Camera-frame points at pixels ``uv`` with z-depth ``depth_m``."""
     ones = torch.ones_like(uv[..., :1])

@@ -108,4 +108,5 @@ def intrinsics_from_kubric(K_normalized: Float[Tensor, "3 3"], width: int, heigh
     """Kubric's normalised K (row 0 / W, row 1 / H, with sign flips): take the
     absolute value, scale rows to pixels (corner origin), shift by 0.5 px."""
     k = K_normalized.to(_F64).abs()
-    return intrinsics_matrix(k[0, 0] * width, k[1, 1] * height, k[0, 2] * width - 0.5, k[1, 2] * height - 0.5)
+    return intrinsics_matrix(float(k[0, 0]) * width, float(k[1, 1]) * height,
+                            float(k[0, 2]) * width - 0.5, float(k[1, 2]) * height - 0.5)

@@ -54,7 +54,7 @@ def sim3_scale(b_from_a: Float[Tensor, "*B 4 4"]) -> Float[Tensor, "*B"]:
 
 
 def transform_points(
-    b_from_a: Float[Tensor, "*B 4 4"], points_in_a: Float[Tensor, "*B N 3"]
+    b_from_a: Float[Tensor, "*#B 4 4"], points_in_a: Float[Tensor, "*#B N 3"]
 ) -> Float[Tensor, "*B N 3"]:
     """Apply a rigid or similarity transform to points (no homogeneous divide)."""
     _check_last(points_in_a, (3,), "points")
@@ -78,8 +78,11 @@ def retarget_cam_from_world(
     return make_transform(rot_cam_from_new, -(rot_cam_from_new @ centre_in_new[..., None])[..., 0])
 
 
-def check_rotation(rotation: Float[Tensor, "*B 3 3"], atol: float = 1e-5, what: str = "rotation") -> None:
-    """Raise ``ConventionError`` unless ``R R^T = I`` and ``det R = +1``."""
+def check_rotation(rotation: Tensor, atol: float = 1e-5, what: str = "rotation") -> None:
+    """Raise ``ConventionError`` unless ``R R^T = I`` and ``det R = +1``.
+
+    Validates untrusted input, so it takes any tensor and raises
+    ``ShapeError`` itself for a wrong shape."""
     _check_last(rotation, (3, 3), what)
     eye = torch.eye(3, dtype=rotation.dtype, device=rotation.device)
     ortho_err = (rotation @ rotation.transpose(-1, -2) - eye).abs().amax().item()
@@ -155,9 +158,9 @@ def axis_angle_to_rotmat(axis_angle: Float[Tensor, "*B 3"]) -> Float[Tensor, "*B
 
 
 def look_at(
-    eye_in_world: Float[Tensor, "*B 3"],
-    target_in_world: Float[Tensor, "*B 3"],
-    up_in_world: Float[Tensor, "*B 3"],
+    eye_in_world: Float[Tensor, "*#B 3"],
+    target_in_world: Float[Tensor, "*#B 3"],
+    up_in_world: Float[Tensor, "*#B 3"],
 ) -> Float[Tensor, "*B 4 4"]:
     """``cam_from_world`` of an OpenCV camera at ``eye`` looking at ``target``.
 

@@ -1,0 +1,47 @@
+"""Render ``docs/artifacts.md`` from the manifest schemas.
+
+Regenerate with ``python -m pastel_core.artifacts.schema_doc > docs/artifacts.md``;
+``tests/artifacts/test_schema_doc.py`` fails when the page is out of date.
+"""
+
+import sys
+
+from pydantic import BaseModel
+
+from pastel_core.artifacts import models, report
+
+#: Documented models, in reading order.
+DOCUMENTED: tuple[type[BaseModel], ...] = (
+    models.ArtifactRef, models.Sim3, models.SceneSource, models.SplitArtifact, models.IngestStats,
+    models.SceneArtifact, report.StageRecord, report.RunReport,
+)
+
+
+def _type_name(annotation) -> str:
+    text = getattr(annotation, "__name__", None) if not getattr(annotation, "__args__", None) else None
+    text = text or str(annotation).replace("typing.", "")
+    for mod in ("pastel_core.artifacts.models.", "pastel_core.artifacts.report.", "pathlib."):
+        text = text.replace(mod, "")
+    return text.replace("|", "\\|")
+
+
+def render() -> str:
+    lines = [
+        "# Artifacts",
+        "",
+        "Generated from the pydantic schemas by `python -m pastel_core.artifacts.schema_doc`; do not edit.",
+        "Every manifest is frozen (`extra=\"forbid\"`); arrays live in the content-addressed store and are",
+        "referenced by `ArtifactRef` (path, SHA-256, shape, dtype, meaning).",
+        "",
+    ]
+    for model in DOCUMENTED:
+        lines += [f"## {model.__name__}", "", (model.__doc__ or "").strip().splitlines()[0], "",
+                  "| field | type | description |", "|---|---|---|"]
+        for name, field in model.model_fields.items():
+            lines.append(f"| `{name}` | `{_type_name(field.annotation)}` | {field.description or ''} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.stdout.write(render())

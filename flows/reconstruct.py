@@ -8,17 +8,17 @@ from pathlib import Path
 
 from prefect import flow
 
+from flows.runner import StageRunner
 from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
-from flows.runner import StageRunner
 from tasks.ingest import ingest
 
 
 @flow(name="reconstruct-scene", flow_run_name="scene-{scene.name}", validate_parameters=True)
 def reconstruct_scene(
-    scene: Path, out: Path, store: StoreSpec, params: ReconstructParams = ReconstructParams()
+    scene: Path, out: Path, store: StoreSpec, params: ReconstructParams = ReconstructParams(),  # noqa: B008
 ) -> RunReport:
     """Reconstruct one scene; writes ``out/report.json`` and ``out/stages/*.json``."""
     runner = StageRunner(store, out)

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
 
-class MediaType(str, enum.Enum):
+class MediaType(enum.StrEnum):
     NPY = "npy"
     NPZ = "npz"
     PNG = "png"
@@ -55,7 +55,7 @@ class Sim3(BaseModel):
         return out
 
 
-class SceneKind(str, enum.Enum):
+class SceneKind(enum.StrEnum):
     DYCHECK = "dycheck"
 
 
@@ -67,7 +67,8 @@ class SceneSource(BaseModel):
     kind: SceneKind = Field(description="Dataset layout of the folder.")
     name: str = Field(description="Scene name (the folder name).")
     root: str = Field(description="Absolute path of the scene folder.")
-    fingerprint: str = Field(pattern=r"^[0-9a-f]{64}$", description="SHA-256 over relative paths, sizes and bytes of every file.")
+    fingerprint: str = Field(pattern=r"^[0-9a-f]{64}$",
+                             description="SHA-256 over relative paths, sizes and bytes of every file.")
     num_files: int = Field(ge=0, description="Files covered by the fingerprint.")
     total_bytes: int = Field(ge=0, description="Bytes covered by the fingerprint.")
 
@@ -102,8 +103,10 @@ class IngestStats(BaseModel):
     num_train: int = Field(ge=0, description="Training frames ingested.")
     num_val: int = Field(ge=0, description="Validation frames ingested.")
     num_beyond: int = Field(ge=0, description="Beyond-view frames ingested (synthetic scenes only).")
-    depth_valid_fraction: float | None = Field(None, ge=0, le=1, description="Fraction of training pixels with depth.")
-    dynamic_fraction: float | None = Field(None, ge=0, le=1, description="Fraction of training pixels on moving objects.")
+    depth_valid_fraction: float | None = Field(None, ge=0, le=1,
+                                               description="Fraction of training pixels with depth.")
+    dynamic_fraction: float | None = Field(None, ge=0, le=1,
+                                           description="Fraction of training pixels on moving objects.")
 
 
 class SceneArtifact(BaseModel):
@@ -112,10 +115,11 @@ class SceneArtifact(BaseModel):
     model_config = _FROZEN
     schema_version: Literal[1] = 1
     source: SceneSource
-    factor: int = Field(ge=1, description="Image downscale factor relative to the dataset's 1x (DyCheck evaluates at 2).")
+    factor: int = Field(ge=1, description="Image downscale factor relative to the dataset's 1x (DyCheck: 2).")
     fps: float = Field(gt=0, description="Frame rate of the capture.")
     world_up: tuple[float, float, float] = Field(description="Unit up vector in world coordinates.")
-    normalized_from_world: Sim3 = Field(description="The dataset's normalisation (DyCheck scene.json), recorded, not applied.")
+    normalized_from_world: Sim3 = Field(
+        description="The dataset's normalisation (DyCheck scene.json), recorded, not applied.")
     near_m: float = Field(gt=0, description="Near plane in world metres.")
     far_m: float = Field(gt=0, description="Far plane in world metres.")
     splits: dict[str, SplitArtifact] = Field(description="Splits by name; 'train' always present.")

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
 
-class StageStatus(str, enum.Enum):
+class StageStatus(enum.StrEnum):
     COMPLETED = "completed"
     CACHED = "cached"
     FAILED = "failed"

@@ -40,16 +40,15 @@ def summarize_scene(root: Path, factor: int = 2) -> SceneSummary:
     source = describe_scene(root)
     scene = open_dycheck(Path(source.root), factor)
     splits = {}
+    root_p = Path(source.root)
     for name, cams in scene.splits.items():
-        root_p = Path(source.root)
-        kinds = {
-            "rgb": lambda i: layout.rgb_path(root_p, factor, i),
-            "depth": lambda i: layout.depth_path(root_p, factor, i),
-            "dynamic_mask": lambda i: layout.dynamic_mask_path(root_p, factor, i),
-            "covisible": lambda i, n=name: layout.covisible_path(root_p, factor, n, i),
-            "unseen": lambda i, n=name: layout.unseen_path(root_p, factor, n, i),
+        present = {
+            "rgb": sum(layout.rgb_path(root_p, factor, i).is_file() for i in cams.item_ids),
+            "depth": sum(layout.depth_path(root_p, factor, i).is_file() for i in cams.item_ids),
+            "dynamic_mask": sum(layout.dynamic_mask_path(root_p, factor, i).is_file() for i in cams.item_ids),
+            "covisible": sum(layout.covisible_path(root_p, factor, name, i).is_file() for i in cams.item_ids),
+            "unseen": sum(layout.unseen_path(root_p, factor, name, i).is_file() for i in cams.item_ids),
         }
-        present = {k: sum(fn(i).is_file() for i in cams.item_ids) for k, fn in kinds.items()}
         static = []
         for cid in sorted(set(cams.camera_ids)):
             poses = cams.cam_from_world[[c == cid for c in cams.camera_ids]]

@@ -5,7 +5,7 @@ import json
 import pytest
 import torch
 
-from pastel_core.fileio.dycheck import read_camera, read_model, DycheckSceneJson
+from pastel_core.fileio.dycheck import DycheckSceneJson, read_camera, read_model
 from pastel_core.geometry import se3
 from pastel_core.scenes.dycheck import open_dycheck
 from pastel_core.scenes.summary import summarize_scene
@@ -29,8 +29,8 @@ def test_counts_and_static_val_cameras(windmill):
 
 def test_first_camera_and_evaluation_size(windmill):
     train = windmill.splits["train"]
-    assert torch.allclose(train.cam_from_world[0], torch.diag(torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=torch.float64)),
-                          atol=1e-8)
+    first = torch.diag(torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=torch.float64))
+    assert torch.allclose(train.cam_from_world[0], first, atol=1e-8)
     assert (train.width, train.height) == (360, 480)  # DyCheck evaluates at factor 2
     # 1x principal point 358.8895 (corner origin) -> pastel 2x: (358.8895 - 0.5 + 0.5) / 2 - 0.5
     assert train.intrinsics[0, 0, 2].item() == pytest.approx(358.8895263671875 / 2 - 0.5)
@@ -58,7 +58,8 @@ def test_normalisation_is_recorded_not_applied(windmill, windmill_meta):
     cam = read_camera(windmill_meta, "1_00000")
     normalized_from_world = windmill.normalized_from_world.matrix()
     got = se3.transform_points(normalized_from_world, torch.tensor([cam.position], dtype=torch.float64))[0]
-    expected = (torch.tensor(cam.position, dtype=torch.float64) - torch.tensor(scene.center, dtype=torch.float64)) * scene.scale
+    position = torch.tensor(cam.position, dtype=torch.float64)
+    expected = (position - torch.tensor(scene.center, dtype=torch.float64)) * scene.scale
     assert torch.allclose(got, expected, atol=1e-12)
     assert windmill.near_m == pytest.approx(scene.near / scene.scale)
     assert windmill.world_up[1] > 0.98  # roughly y-up, as DyCheck's iPhone captures

@@ -28,10 +28,10 @@ def bench_synth(presets: list[str], seed: int = 0) -> dict:
             wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
             size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
         frames = summary.num_train + summary.num_val + summary.num_beyond
-        pixels = frames * summary.width * summary.height
+        pixels = frames * summary.width_px * summary.height_px
         results.append({
             "preset": preset, "seconds_wall": round(wall, 3), "seconds_cpu": round(cpu, 3),
-            "frames": frames, "width": summary.width, "height": summary.height,
+            "frames": frames, "width_px": summary.width_px, "height_px": summary.height_px,
             "megapixels_per_second": round(pixels / wall / 1e6, 3), "bytes_written": size,
             "target_seconds": TARGET_SECONDS.get(preset),
             "meets_target": None if preset not in TARGET_SECONDS else wall <= TARGET_SECONDS[preset],

@@ -7,25 +7,25 @@ import pytest
 from pastel_core.synth.generate import generate_scene
 
 
-@pytest.fixture(scope="session")
-def synth_tiny(tmp_path_factory) -> Path:
-    """Tiny preset, seed 0."""
-    out = tmp_path_factory.mktemp("synth-a") / "tiny-seed0"
-    generate_scene(out, "tiny", seed=0)
+def _generate_tiny(tmp_path_factory, seed: int) -> Path:
+    out = tmp_path_factory.mktemp("synth") / f"tiny-seed{seed}"
+    generate_scene(out, "tiny", seed=seed)
     return out
+
+
+@pytest.fixture(scope="session")
+def synth_tiny(tiny_scene) -> Path:
+    """Tiny preset, seed 0 (the session's shared ``tiny_scene``)."""
+    return tiny_scene
 
 
 @pytest.fixture(scope="session")
 def synth_tiny_again(tmp_path_factory) -> Path:
     """Tiny preset, seed 0 again, generated independently (determinism)."""
-    out = tmp_path_factory.mktemp("synth-b") / "tiny-seed0"
-    generate_scene(out, "tiny", seed=0)
-    return out
+    return _generate_tiny(tmp_path_factory, 0)
 
 
 @pytest.fixture(scope="session")
 def synth_tiny_seed1(tmp_path_factory) -> Path:
     """Tiny preset, seed 1."""
-    out = tmp_path_factory.mktemp("synth-c") / "tiny-seed1"
-    generate_scene(out, "tiny", seed=1)
-    return out
+    return _generate_tiny(tmp_path_factory, 1)

@@ -48,30 +48,10 @@ def test_tile_factor_checker_and_grout():
 
 
 def test_albedo_uses_each_material():
-    red = Material(
-        "red",
-        (1.0, 0.0, 0.0),
-        (1.0, 0.0, 0.0),
-        2.0,
-        2.0,
-        (0.0, 0.0, 0.0),
-        (1.0, 1.0, 1.0),
-        1.0,
-        0.0,
-        1.0,
-    )
-    blue = Material(
-        "blue",
-        (0.0, 0.0, 1.0),
-        (0.0, 0.0, 1.0),
-        2.0,
-        2.0,
-        (0.0, 0.0, 0.0),
-        (1.0, 1.0, 1.0),
-        1.0,
-        0.0,
-        1.0,
-    )
+    def flat(name: str, rgb: tuple[float, float, float]) -> Material:
+        return Material(name, rgb, rgb, 2.0, 2.0, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 1.0, 0.0, 1.0)
+
+    red, blue = flat("red", (1.0, 0.0, 0.0)), flat("blue", (0.0, 0.0, 1.0))
     table = MaterialTable.stack([red, blue])
     colours = albedo(torch.full((2, 3), 0.5), torch.tensor([0, 1]), table, _lattice(), octaves=2)
     assert colours.tolist() == [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]

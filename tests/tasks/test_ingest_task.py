@@ -24,5 +24,6 @@ def test_cache_key_ignores_the_store_location_but_not_the_config(tiny_scene, tmp
     assert key(IngestConfig(), tmp_path / "a") == key(IngestConfig(), tmp_path / "b")
     assert key(IngestConfig(), tmp_path / "a") != key(IngestConfig(factor=1), tmp_path / "a")
     other_source = source.model_copy(update={"fingerprint": "0" * 64})
-    assert policy.compute_key(None, {"source": other_source, "cfg": IngestConfig()}, {}) != key(IngestConfig(), tmp_path)
+    other_key = policy.compute_key(None, {"source": other_source, "cfg": IngestConfig()}, {})
+    assert other_key != key(IngestConfig(), tmp_path)
     assert any(isinstance(p, StageCodeVersion) for p in policy.policies)

@@ -4,13 +4,15 @@ import json
 from pathlib import Path
 
 from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.report import RunReport
+from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.errors import SceneError
 from pastel_core.fileio.dycheck import read_json
 from pastel_core.scenes.summary import summarize_scene
 
 #: Manifest model of each stage's ``stages/<name>.json``.
-STAGE_MANIFESTS = {"ingest": SceneArtifact}
+STAGE_MANIFESTS = {"ingest": SceneArtifact, "panorama": PanoramaArtifact, "trajectory": TrajectoryArtifact}
 
 
 def inspect_run(run_dir: Path) -> dict:

@@ -1,7 +1,7 @@
 """``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
 
-Today it ingests and validates the scene; every later stage adds its task
-here, in pipeline order.
+Stages so far: ingest (1), panorama (3), trajectory (4); every later stage
+adds its task here, in pipeline order.
 """
 
 from pathlib import Path
@@ -14,6 +14,8 @@ from pastel_core.fileio.store import StoreSpec
 from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
 from tasks.ingest import ingest
+from tasks.panorama import panorama
+from tasks.trajectory import trajectory
 
 
 @flow(name="reconstruct-scene", flow_run_name="scene-{scene.name}", validate_parameters=True)
@@ -25,7 +27,9 @@ def reconstruct_scene(
     source = None
     try:
         source = describe_scene(scene)
-        runner.run("ingest", ingest, source, params.ingest, store)
+        scene_artifact = runner.run("ingest", ingest, source, params.ingest, store)
+        pano = runner.run("panorama", panorama, scene_artifact, params.panorama, store)
+        runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
     except Exception:
         runner.write_report(Path(scene).name, Path(scene).resolve(),
                             source.fingerprint if source else None, params, failed=True)

@@ -13,8 +13,7 @@ from pydantic import BaseModel
 
 import pastel_core
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
-from pastel_core.errors import PastelError
-from pastel_core.fileio.atomic import atomic_write_text
+from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.stages import stage_code_version
 from tasks.caching import bind_to_store
@@ -59,6 +58,7 @@ class StageRunner:
                 name=stage, status=StageStatus.FAILED, seconds=time.perf_counter() - start, cache_hit=False,
                 code_version=stage_code_version(stage), error=_one_line(exc)))
             raise
+        self._copy_figures(stage, manifest)
         rel = f"stages/{stage}.json"
         atomic_write_text(self.out_dir / rel, json.dumps(manifest.model_dump(mode="json"), indent=2, sort_keys=True))
         self.records.append(StageRecord(
@@ -68,6 +68,11 @@ class StageRunner:
         logger.info("stage %s: %s in %.2f s", stage, "cached" if cache_hit else "completed",
                     time.perf_counter() - start)
         return manifest
+
+    def _copy_figures(self, stage: str, manifest: BaseModel) -> None:
+        """The stage's PNG figures, copied into ``OUT/figures/<stage>-<name>.png``."""
+        for name, ref in (getattr(manifest, "figures", None) or {}).items():
+            atomic_write_bytes(self.out_dir / "figures" / f"{stage}-{name}.png", self.store.get_bytes(ref))
 
     def write_report(self, scene: str, scene_root: Path, fingerprint: str | None, params: BaseModel,
                      failed: bool) -> RunReport:
@@ -83,4 +88,3 @@ class StageRunner:
         return report
 
 
-__all__ = ["StageRunner", "PastelError"]

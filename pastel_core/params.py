@@ -5,7 +5,9 @@ Each stage adds its config here as it lands; defaults follow the paper.
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.panorama.stage import PanoramaConfig
 from pastel_core.scenes.ingest import IngestConfig
+from pastel_core.trajectory.config import TrajectoryConfig
 
 
 class ReconstructParams(BaseModel):
@@ -13,3 +15,5 @@ class ReconstructParams(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     ingest: IngestConfig = Field(default_factory=IngestConfig, description="Stage 1: ingest and validate the scene.")
+    panorama: PanoramaConfig = Field(default_factory=PanoramaConfig, description="Stage 3: panoramic alignment.")
+    trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig, description="Stage 4: trajectories.")

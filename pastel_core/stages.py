@@ -24,6 +24,9 @@ class StageInfo:
 
 STAGES: dict[str, StageInfo] = {
     "ingest": StageInfo("ingest", ("scenes", "fileio", "geometry", "artifacts", "errors.py"), 1),
+    "panorama": StageInfo("panorama", ("panorama", "fileio", "geometry", "artifacts", "errors.py"), 1),
+    "trajectory": StageInfo("trajectory", ("trajectory", "panorama", "viz", "fileio", "geometry", "artifacts",
+                                           "errors.py"), 1),
 }
 
 

@@ -194,3 +194,40 @@ def camera_centers(cam_from_world: Float[Tensor, "*B 4 4"]) -> Float[Tensor, "*B
     """Camera centres in world: ``-R^T t``."""
     rot = cam_from_world[..., :3, :3]
     return -(rot.transpose(-1, -2) @ cam_from_world[..., :3, 3:4])[..., 0]
+
+
+def quat_slerp(
+    q0: Float[Tensor, "*#B 4"], q1: Float[Tensor, "*#B 4"], t: Float[Tensor, "*#B"]
+) -> Float[Tensor, "*B 4"]:
+    """Spherical linear interpolation of unit quaternions along the shorter arc,
+    elementwise over broadcast batch dimensions.
+
+    ``t = 0`` gives ``q0``, ``t = 1`` gives ``q1`` (or ``-q1``, the same rotation).
+    """
+    q0 = q0 / q0.norm(dim=-1, keepdim=True)
+    q1 = q1 / q1.norm(dim=-1, keepdim=True)
+    dot = (q0 * q1).sum(-1, keepdim=True)
+    q1 = torch.where(dot < 0, -q1, q1)  # q and -q are the same rotation: take the short way
+    dot = dot.abs().clamp(max=1.0)
+    t = t[..., None]
+    omega = torch.arccos(dot)
+    sin_omega = torch.sin(omega)
+    near = sin_omega < 1e-9  # (nearly) identical: linear interpolation is exact to rounding
+    safe = torch.where(near, torch.ones_like(sin_omega), sin_omega)
+    w0 = torch.where(near, 1 - t, torch.sin((1 - t) * omega) / safe)
+    w1 = torch.where(near, t, torch.sin(t * omega) / safe)
+    out = w0 * q0 + w1 * q1
+    return out / out.norm(dim=-1, keepdim=True)
+
+
+def interpolate_cam_from_world(
+    cam_from_world_0: Float[Tensor, "*#B 4 4"], cam_from_world_1: Float[Tensor, "*#B 4 4"], t: Float[Tensor, "*#B"]
+) -> Float[Tensor, "*B 4 4"]:
+    """Poses between two cameras, elementwise: SLERP of the orientation, linear
+    interpolation of the camera centre (not of ``t = -R C``, which would bend
+    the path)."""
+    q0, q1 = rotmat_to_quat(cam_from_world_0[..., :3, :3]), rotmat_to_quat(cam_from_world_1[..., :3, :3])
+    rot = quat_to_rotmat(quat_slerp(q0, q1, t))
+    c0, c1 = camera_centers(cam_from_world_0), camera_centers(cam_from_world_1)
+    centres = (1 - t[..., None]) * c0 + t[..., None] * c1
+    return make_transform(rot, -(rot @ centres[..., None])[..., 0])

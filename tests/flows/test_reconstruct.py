@@ -27,7 +27,10 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     run, store_spec = run_flow
     first, out1 = run(tiny_scene_copy, "run1")
     assert first.status == "completed"
-    assert [s.status.value for s in first.stages] == ["completed"]
+    assert [(s.name, s.status.value) for s in first.stages] == [
+        ("ingest", "completed"), ("panorama", "completed"), ("trajectory", "completed")]
+    for name in ("panorama", "coverage", "top_view"):
+        assert (out1 / "figures" / f"trajectory-{name}.png").stat().st_size > 1000
     report = json.loads((out1 / "report.json").read_text())
     assert report["stages"][0]["manifest"] == "stages/ingest.json"
     manifest = SceneArtifact.model_validate_json((out1 / "stages" / "ingest.json").read_text())
@@ -37,21 +40,21 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
 
     second, _ = run(tiny_scene_copy, "run2")
     assert all(s.cache_hit for s in second.stages)
-    assert [s.status.value for s in second.stages] == ["cached"]
+    assert [s.status.value for s in second.stages] == ["cached"] * 3
 
     # A damaged store object is detected and the stage recomputed.
     damaged = store.path_of(manifest.splits["train"].depth_m)
     os.chmod(damaged, 0o644)
     damaged.unlink()
     third, _ = run(tiny_scene_copy, "run3")
-    assert [s.status.value for s in third.stages] == ["completed"]
+    assert [s.status.value for s in third.stages] == ["completed", "cached", "cached"]
     assert store.is_intact(manifest.splits["train"].depth_m)
 
     # Editing the scene changes its fingerprint: no stale cache hit.
     (tiny_scene_copy / "extra.json").write_text(
         (tiny_scene_copy / "extra.json").read_text().replace('"fps": 30.0', '"fps": 24.0'))
     fourth, out4 = run(tiny_scene_copy, "run4")
-    assert [s.status.value for s in fourth.stages] == ["completed"]
+    assert [s.status.value for s in fourth.stages] == ["completed"] * 3
     assert SceneArtifact.model_validate_json((out4 / "stages" / "ingest.json").read_text()).fps == 24.0
 
 

@@ -1,0 +1,31 @@
+"""Configuration of the trajectory stage."""
+
+import enum
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class TrajectoryMethod(enum.StrEnum):
+    PANORAMA = "panorama"  # PASTEL (Sec. 3.2)
+    LINEAR = "linear"  # Table 4 "w/o panorama (linear)": straight lines from the first frame
+    CARTESIAN_TOPK = "cartesian-topk"  # Table 4: top-K coverage out of random Cartesian trajectories
+
+
+class SourceSchedule(enum.StrEnum):
+    VIDEO = "video"  # step l shows frame round(l (T - 1) / (L - 1)): the whole video plays along the trajectory
+    START = "start"  # every step shows the start frame (time frozen, "bullet time")
+
+
+class TrajectoryConfig(BaseModel):
+    """Trajectory planning; the angular step alpha comes from the panorama stage."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    method: TrajectoryMethod = Field(TrajectoryMethod.PANORAMA, description="Planner: PASTEL or a Cartesian baseline.")
+    num_directions: int = Field(8, ge=1, le=64, description="M evenly spaced directions (paper, Sec. 4.1: M = 8).")
+    num_steps: int = Field(49, ge=2, description="L views per trajectory (paper: 49, after TrajectoryCrafter).")
+    source_schedule: SourceSchedule = Field(SourceSchedule.VIDEO, description="Which input frame each step shows.")
+    num_random: int = Field(100, ge=1, description="Random candidates of the cartesian-topk baseline (paper: 100).")
+    seed: int = Field(0, description="Seed of the cartesian-topk baseline.")
+    compare_baselines: bool = Field(True, description="Also plan both baselines and report their coverage.")
+    coverage_width_px: int = Field(256, ge=16, description="Width of the [W/2, W] panorama coverage is measured on.")
+    coverage_step_stride: int = Field(4, ge=1, description="Measure coverage on every n-th step (and the last).")

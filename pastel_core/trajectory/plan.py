@@ -1,0 +1,131 @@
+"""PASTEL's trajectory planner in panorama space (paper, Sec. 3.2).
+
+1. Directions ``d_m = (cos(2 pi m / M), sin(2 pi m / M))``, m = 1..M, in
+   panorama pixel space (u right, v down).
+2. Start camera ``c_m = argmax_t max_{j in Omega_R} ((u_j - W/2) d_u + (v_j - H/2) d_v)``
+   over pixel centres; the inner maximum is taken over the hull of M_t (the
+   panorama stage stores it; Omega_R is defined there). Ties go to the
+   earliest frame.
+3. Expansion: the start camera looks through the spherical centre at the
+   panorama point ``-(C - P^c)``. That view point moves in panorama pixel
+   space along d_m by ``s = alpha W / 2 pi`` pixels, the length of an angular
+   step alpha along the equator: ``theta += alpha d_u`` and
+   ``phi -= alpha d_v W / 2H`` (v grows downwards). On the paper's 2048 x 2048
+   panorama a pixel spans twice the angle horizontally that it spans
+   vertically, so vertical steps are alpha / 2; on a [H, 2H] panorama they are
+   alpha. The novel camera sits at the start camera's distance from P^c,
+   opposite the moved view point, and looks at P^c with the world up: its
+   view has moved along d_m, beyond the edge of what the start camera saw.
+4. Eq. 7, read as: step l = 0..L-1 shows source frame ``t_l`` (``video``
+   schedule: ``round(l (T - 1) / (L - 1))``, the whole video plays once; or
+   ``start``: always c_m), and its camera interpolates between frame t_l's
+   own camera and the novel camera with ``theta_l = l / (L - 1)``: SLERP of the
+   rotation, linear in the camera centre (the paper's ``t`` read as position).
+   Step 0 is an input camera (its warp is the input frame itself); the last
+   step is the novel camera.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from jaxtyping import Float
+from torch import Tensor
+
+from pastel_core.geometry.equirect import angles_from_points, directions_from_angles
+from pastel_core.geometry.se3 import camera_centers, interpolate_cam_from_world, look_at, transform_points
+from pastel_core.trajectory.config import SourceSchedule
+
+_F64 = torch.float64
+_MAX_LATITUDE = math.pi / 2 - 1e-3
+
+
+@dataclass(frozen=True)
+class PanoramaGeometry:
+    """What the planner needs from the panorama stage."""
+
+    centre_in_world: Float[Tensor, "3"]
+    pano_from_world: Float[Tensor, "4 4"]
+    world_up: Float[Tensor, "3"]
+    width: int
+    height: int
+    alpha_rad: float
+    median_distance_m: float
+    hulls: list[np.ndarray]  # per frame [K, 2] int32 (col, row); empty when the frame has no Omega_R point
+
+
+@dataclass(frozen=True)
+class PlannedTrajectory:
+    direction_uv: tuple[float, float]
+    start_frame: int | None  # c_m (None for baselines without one)
+    cam_from_world: Float[Tensor, "L 4 4"]
+    source_frames: tuple[int, ...]  # t_l
+    intrinsics_frame: int  # the input frame whose intrinsics the novel views use
+
+
+def directions(num: int) -> Float[Tensor, "M 2"]:
+    """``d_m`` for m = 1..M (paper, Eq. 4)."""
+    angle = 2 * math.pi * torch.arange(1, num + 1, dtype=_F64) / num
+    return torch.stack([torch.cos(angle), torch.sin(angle)], -1)
+
+
+def start_frame(hulls: list[np.ndarray], direction_uv: Float[Tensor, "2"], width: int, height: int) -> int:
+    """``c_m`` (paper, Eq. 6) from the hulls of M_t; pixel centres at +0.5."""
+    best_t, best = -1, -math.inf
+    d = direction_uv.numpy()
+    for t, hull in enumerate(hulls):
+        if len(hull) == 0:
+            continue
+        score = float((((hull[:, 0] + 0.5) - width / 2) * d[0] + ((hull[:, 1] + 0.5) - height / 2) * d[1]).max())
+        if score > best:
+            best_t, best = t, score
+    if best_t < 0:
+        raise ValueError("no frame has points in the valid region Omega_R: cannot choose a start camera")
+    return best_t
+
+
+def novel_camera(
+    start_cam_from_world: Float[Tensor, "4 4"], geo: PanoramaGeometry, direction_uv: Float[Tensor, "2"]
+) -> Float[Tensor, "4 4"]:
+    """The novel camera of a start camera expanded along ``direction_uv`` (step 3)."""
+    centre = geo.centre_in_world
+    cam_centre = camera_centers(start_cam_from_world)
+    radius = (cam_centre - centre).norm()
+    view_in_pano = transform_points(geo.pano_from_world, (2 * centre - cam_centre)[None])[0]  # P^c - (C - P^c)
+    theta, phi, _ = angles_from_points(view_in_pano)
+    theta = theta + geo.alpha_rad * direction_uv[0]
+    phi = (phi - geo.alpha_rad * direction_uv[1] * geo.width / (2 * geo.height)).clamp(-_MAX_LATITUDE, _MAX_LATITUDE)
+    view_dir_world = geo.pano_from_world[:3, :3].T @ directions_from_angles(theta, phi)
+    new_centre = centre - radius * view_dir_world
+    return look_at(new_centre, centre, geo.world_up)
+
+
+def source_schedule(num_frames: int, num_steps: int, schedule: SourceSchedule, start: int) -> tuple[int, ...]:
+    """``t_l`` for l = 0..L-1 (step 4)."""
+    if schedule is SourceSchedule.START:
+        return (start,) * num_steps
+    return tuple(int(round(step * (num_frames - 1) / (num_steps - 1))) for step in range(num_steps))
+
+
+def interpolate_trajectory(
+    cam_from_world: Float[Tensor, "T 4 4"], target: Float[Tensor, "4 4"], frames: tuple[int, ...]
+) -> Float[Tensor, "L 4 4"]:
+    """Eq. 7: step l between frame t_l's camera and the target, theta_l = l / (L - 1)."""
+    theta = torch.linspace(0.0, 1.0, len(frames), dtype=_F64)
+    return interpolate_cam_from_world(cam_from_world[list(frames)], target, theta)
+
+
+def plan_panorama(
+    cam_from_world: Float[Tensor, "T 4 4"], geo: PanoramaGeometry, num_directions: int, num_steps: int,
+    schedule: SourceSchedule,
+) -> list[PlannedTrajectory]:
+    """PASTEL's M trajectories."""
+    out = []
+    for d in directions(num_directions):
+        c_m = start_frame(geo.hulls, d, geo.width, geo.height)
+        target = novel_camera(cam_from_world[c_m], geo, d)
+        frames = source_schedule(len(cam_from_world), num_steps, schedule, c_m)
+        out.append(PlannedTrajectory((float(d[0]), float(d[1])), c_m,
+                                     interpolate_trajectory(cam_from_world, target, frames), frames, c_m))
+    return out

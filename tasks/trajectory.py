@@ -1,0 +1,23 @@
+"""Stage 4, trajectory: M novel-view trajectories planned in panorama space."""
+
+from prefect import task
+
+from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.artifacts.panorama import PanoramaArtifact
+from pastel_core.artifacts.trajectory import TrajectoryArtifact
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.trajectory.config import TrajectoryConfig
+from pastel_core.trajectory.stage import plan_trajectories_stage
+from tasks.caching import stage_cache_policy
+from tasks.publish import publish_figures
+
+
+@task(name="trajectory", cache_policy=stage_cache_policy("trajectory"), persist_result=True,
+      result_serializer="json")
+def trajectory(scene: SceneArtifact, pano: PanoramaArtifact, cfg: TrajectoryConfig,
+               store: StoreSpec) -> TrajectoryArtifact:
+    """Start cameras, novel cameras, SLERP trajectories, coverage and figures."""
+    artifact_store = ArtifactStore(store)
+    plan = plan_trajectories_stage(scene, pano, cfg, artifact_store)
+    publish_figures("trajectory", scene.source.name, plan.figures, artifact_store)
+    return plan

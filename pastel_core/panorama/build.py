@@ -28,12 +28,15 @@ The hull of integer points equals the hull of each row's leftmost and
 rightmost point, so two per-row reductions and one small ``cv2.convexHull``
 per frame give it exactly (at pixel precision).
 
-Omega_R (the paper's "valid region", a reading): the points of frame t that
-are no nearer to frame t's camera than the spherical centre is, less R:
-``|p - C_t| >= |P^c - C_t| - R`` with ``R = median(|p - P^c|) tan(alpha / 2)``.
-Nearer points are foreground between the camera and the scene; seen from P^c
-they lie towards the cameras, i.e. at the panorama's left and right edges,
-and would otherwise win every horizontal search with views blocked by them.
+Omega_R (the paper's "valid region", a reading of "a valid search radius
+constraint R based on the 3D scene depth"): the points of frame t whose depth
+reaches at least to within R of the spherical centre's depth in that frame,
+``z >= z_t(P^c) - R`` with ``R = median(|p - P^c|) tan(alpha / 2)``. Nearer
+points are foreground between the camera and the scene; seen from P^c they
+lie towards the cameras, at the panorama's left and right edges, and would
+otherwise win the horizontal searches with views blocked by them. In
+room-scale scenes a frame's Omega_R points can still span more than half the
+panorama (``frames_across_seam`` counts them).
 """
 
 import math
@@ -162,13 +165,14 @@ def build_panorama(
     search_radius = median * math.tan(alpha_rad / 2)
     pano_T = pano_from_world(centre, world_up, mean_viewing_direction(inputs.cam_from_world))
 
-    # Per frame t: p_in_pano = z * (A_t [u, v, 1]) + b_t, and the distance to camera t is z * |K_t^-1 [u, v, 1]|.
+    # Per frame t: p_in_pano = z * (A_t [u, v, 1]) + b_t.
     rot_pano = pano_T[:3, :3]
     inv_K = torch.linalg.inv(inputs.intrinsics)
     A = (rot_pano @ inputs.cam_from_world[:, :3, :3].transpose(1, 2) @ inv_K).to(_F32)
     cam_centres = camera_centers(inputs.cam_from_world)
     b = ((cam_centres - centre) @ rot_pano.T).to(_F32)  # [T, 3]
-    omega_min = ((cam_centres - centre).norm(dim=-1) - search_radius).clamp_min(0.0).to(_F32)  # [T]
+    centre_depth = (inputs.cam_from_world[:, :3, :3] @ centre + inputs.cam_from_world[:, :3, 3])[:, 2]  # [T]
+    omega_min = (centre_depth - search_radius).clamp_min(0.0).to(_F32)  # Omega_R: z >= depth of P^c - R
     pix = _homogeneous_pixels(img_h, img_w).to(_F32).T.contiguous()  # [3, N]
     num_pix = img_h * img_w
     dummy = height * width  # invalid pixels scatter into this extra slot
@@ -188,13 +192,7 @@ def build_panorama(
             point_ids = torch.arange(nf * num_pix, dtype=torch.int64).view(nf, num_pix)
         z = torch.from_numpy(np.array(inputs.depth_m[t0:t1], dtype=np.float32)).reshape(nf, num_pix)
         valid = z > 0  # [F, N]
-        k = inv_K[t0:t1].to(_F32)  # K^-1 is upper triangular: its ray has z = 1
-        ray_x = (k[:, 0, 0, None] * pix[0]).add_(k[:, 0, 1, None] * pix[1]).add_(k[:, 0, 2, None])
-        ray_y = (k[:, 1, 1, None] * pix[1]).add_(k[:, 1, 2, None])
-        ray_len = ray_x.square_().add_(ray_y.square_()).add_(1.0).sqrt_()  # [F, N]: |K^-1 [u, v, 1]|
-        del ray_y
-        in_omega = (z * ray_len) >= omega_min[t0:t1, None]  # Omega_R (module docstring)
-        del ray_len
+        in_omega = z >= omega_min[t0:t1, None]  # Omega_R (module docstring)
         p = torch.matmul(A[t0:t1], pix).mul_(z[:, None]).add_(b[t0:t1, :, None])  # [F, 3, N]
         x, y, zz = p.unbind(1)
         rho = torch.hypot(x, y)

@@ -10,7 +10,7 @@ import torch
 
 from pastel_core.geometry.camera import backproject_depth, intrinsics_matrix
 from pastel_core.geometry.equirect import angles_from_points, uv_from_angles
-from pastel_core.geometry.se3 import camera_centers, look_at, se3_inverse, transform_points
+from pastel_core.geometry.se3 import look_at, se3_inverse, transform_points
 from pastel_core.panorama.build import PanoramaInputs, build_panorama, spherical_centre
 
 F64 = torch.float64
@@ -81,7 +81,6 @@ def test_build_matches_a_plain_reference():
     rgb_ref = np.zeros((H, W, 3), np.uint8)
     frames_ref = [set() for _ in range(H * W)]
     hulls_ref = []
-    cam_centres = camera_centers(inp.cam_from_world)
     for t in range(len(pts)):
         valid = ~torch.isnan(pts[t][:, 0])
         p_pano = transform_points(out.pano_from_world, pts[t][valid])
@@ -95,8 +94,9 @@ def test_build_matches_a_plain_reference():
             frames_ref[r * W + c].add(t)
             if dist_ref[r, c] == 0 or d < dist_ref[r, c]:
                 dist_ref[r, c], rgb_ref[r, c] = d, colours[j]
-        threshold = float((cam_centres[t] - centre).norm()) - out.search_radius_m
-        omega = (pts[t][valid] - cam_centres[t]).norm(dim=-1) >= threshold
+        centre_depth = float(transform_points(inp.cam_from_world[t], centre[None])[0, 2])
+        z = torch.from_numpy(inp.depth_m[t]).reshape(-1)[valid]
+        omega = z >= max(0.0, centre_depth - out.search_radius_m)
         cand = torch.stack([col[omega], row[omega]], -1).numpy().astype(np.int32)
         hulls_ref.append(cv2.convexHull(cand).reshape(-1, 2))
     np.testing.assert_allclose(out.distance_m, dist_ref, rtol=1e-4)  # the key keeps 15 mantissa bits

@@ -2,7 +2,7 @@
 
 import enum
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class TrajectoryMethod(enum.StrEnum):
@@ -29,3 +29,10 @@ class TrajectoryConfig(BaseModel):
     compare_baselines: bool = Field(True, description="Also plan both baselines and report their coverage.")
     coverage_width_px: int = Field(256, ge=16, description="Width of the [W/2, W] panorama coverage is measured on.")
     coverage_step_stride: int = Field(4, ge=1, description="Measure coverage on every n-th step (and the last).")
+
+    @model_validator(mode="after")
+    def _enough_candidates(self) -> "TrajectoryConfig":
+        if self.num_random < self.num_directions:
+            raise ValueError(f"num_random={self.num_random} but cartesian-topk keeps the top "
+                             f"num_directions={self.num_directions}: expected num_random >= num_directions")
+        return self

@@ -7,15 +7,17 @@
    panorama stage stores it; Omega_R is defined there). Ties go to the
    earliest frame.
 3. Expansion: the start camera looks through the spherical centre at the
-   panorama point ``-(C - P^c)``. That view point moves in panorama pixel
-   space along d_m by ``s = alpha W / 2 pi`` pixels, the length of an angular
-   step alpha along the equator: ``theta += alpha d_u`` and
-   ``phi -= alpha d_v W / 2H`` (v grows downwards). On the paper's 2048 x 2048
-   panorama a pixel spans twice the angle horizontally that it spans
-   vertically, so vertical steps are alpha / 2; on a [H, 2H] panorama they are
-   alpha. The novel camera sits at the start camera's distance from P^c,
-   opposite the moved view point, and looks at P^c with the world up: its
-   view has moved along d_m, beyond the edge of what the start camera saw.
+   panorama point ``-(C - P^c)``. That view point moves by the angular step
+   alpha (the paper calls alpha "the angular step of trajectory expansion")
+   along d_m: ``theta += alpha d_u``, ``phi -= alpha d_v`` (v grows downwards).
+   On a [H, 2H] panorama this is a step of ``alpha W / 2 pi`` pixels along d_m;
+   on the paper's 2048 x 2048 panorama, whose pixels span twice the angle
+   horizontally that they span vertically, a fixed pixel step would move
+   vertical views by only alpha / 2 (measured: that reading loses to the
+   linear baseline on coverage, see the issue notes). The novel camera sits
+   at the start camera's distance from P^c, opposite the moved view point,
+   and looks at P^c with the world up: its view has moved by alpha along d_m,
+   beyond the edge of what the start camera saw.
 4. Eq. 7, read as: step l = 0..L-1 shows source frame ``t_l`` (``video``
    schedule: ``round(l (T - 1) / (L - 1))``, the whole video plays once; or
    ``start``: always c_m), and its camera interpolates between frame t_l's
@@ -95,7 +97,7 @@ def novel_camera(
     view_in_pano = transform_points(geo.pano_from_world, (2 * centre - cam_centre)[None])[0]  # P^c - (C - P^c)
     theta, phi, _ = angles_from_points(view_in_pano)
     theta = theta + geo.alpha_rad * direction_uv[0]
-    phi = (phi - geo.alpha_rad * direction_uv[1] * geo.width / (2 * geo.height)).clamp(-_MAX_LATITUDE, _MAX_LATITUDE)
+    phi = (phi - geo.alpha_rad * direction_uv[1]).clamp(-_MAX_LATITUDE, _MAX_LATITUDE)
     view_dir_world = geo.pano_from_world[:3, :3].T @ directions_from_angles(theta, phi)
     new_centre = centre - radius * view_dir_world
     return look_at(new_centre, centre, geo.world_up)

@@ -73,17 +73,17 @@ def test_novel_camera_looks_at_the_centre_from_the_same_distance(m):
     assert torch.allclose(centre_in_cam[:2], torch.zeros(2, dtype=F64), atol=1e-9) and centre_in_cam[2] > 0
     radius = float((camera_centers(cams[2]) - CENTRE).norm())
     assert float((camera_centers(novel) - CENTRE).norm()) == pytest.approx(radius)
-    # The view moved by s = alpha W / 2 pi panorama pixels along d_m: alpha horizontally, and on this
-    # [H, 2H] panorama alpha vertically too.
+    # The view moved by the angular step alpha along d_m (horizontal and vertical directions: the
+    # great-circle angle, since the start view is on the equator).
     before, after = cams[2][2, :3], novel[2, :3]
     if abs(float(d[1])) < 1e-9 or abs(float(d[0])) < 1e-9:
         assert math.degrees(math.acos(float(before @ after))) == pytest.approx(40.0, abs=1e-6)
 
 
-def test_vertical_steps_are_half_on_a_square_panorama():
+def test_vertical_steps_are_alpha_on_a_square_panorama_too():
     cams = _cameras()
     novel = novel_camera(cams[2], _geometry([], W=2048, H=2048), torch.tensor([0.0, 1.0], dtype=F64))
-    assert math.degrees(math.acos(float(cams[2][2, :3] @ novel[2, :3]))) == pytest.approx(20.0, abs=1e-6)
+    assert math.degrees(math.acos(float(cams[2][2, :3] @ novel[2, :3]))) == pytest.approx(40.0, abs=1e-6)
 
 
 def test_novel_camera_moves_the_view_towards_plus_u_and_down():

@@ -36,7 +36,7 @@ points are foreground between the camera and the scene; seen from P^c they
 lie towards the cameras, at the panorama's left and right edges, and would
 otherwise win the horizontal searches with views blocked by them. In
 room-scale scenes a frame's Omega_R points can still span more than half the
-panorama (``frames_across_seam`` counts them).
+panorama (``frames_spanning_half_width`` counts them).
 """
 
 import math
@@ -83,7 +83,7 @@ class PanoramaBuild:
     search_radius_m: float
     num_points: int
     observed_fraction: float  # solid-angle-weighted fraction of the sphere observed
-    frames_across_seam: int  # frames whose M_t hull spans more than half the width
+    frames_spanning_half_width: int  # frames whose M_t hull spans more than half the width
 
 
 def _frame_chunks(num_frames: int, pixels_per_frame: int, chunk_points: int):
@@ -183,7 +183,7 @@ def build_panorama(
     frame_count = torch.zeros(dummy + 1, dtype=torch.int32)
     hull_parts: list[np.ndarray] = []
     hull_sizes = np.zeros(num_frames, np.int64)
-    num_points = across_seam = 0
+    num_points = spanning_half = 0
     u_scale, v_scale = width / (2 * math.pi), -height / math.pi
     point_ids = None
     for t0, t1 in _frame_chunks(num_frames, num_pix, chunk_points):
@@ -226,7 +226,7 @@ def build_panorama(
             hull = cv2.convexHull(cand.astype(np.int32)).reshape(-1, 2)
             hull_parts.append(hull)
             hull_sizes[t] = len(hull)
-            across_seam += int(hull[:, 0].max() - hull[:, 0].min()) > width // 2
+            spanning_half += int(hull[:, 0].max() - hull[:, 0].min()) > width // 2
 
     keys, frame_count = keys[:dummy], frame_count[:dummy]
     observed = keys != _EMPTY_KEY
@@ -247,5 +247,5 @@ def build_panorama(
         frame_count=frame_count.clamp_(max=65535).numpy().astype(np.uint16).reshape(height, width),
         hull_uv=hull_uv, hull_offsets=offsets.astype(np.int64), median_distance_m=median,
         search_radius_m=search_radius, num_points=num_points, observed_fraction=observed_fraction,
-        frames_across_seam=across_seam,
+        frames_spanning_half_width=spanning_half,
     )

@@ -60,7 +60,7 @@ def build_panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: Artif
         hull_uv=store.put_array(built.hull_uv, "M_t hull vertices int32 [K, 2] (col, row)"),
         hull_offsets=store.put_array(built.hull_offsets, "hull offsets int64 [T + 1]"),
         stats=PanoramaStats(num_points=built.num_points, observed_fraction=built.observed_fraction,
-                            frames_across_seam=built.frames_across_seam, seconds=seconds),
+                            frames_spanning_half_width=built.frames_spanning_half_width, seconds=seconds),
     )
 
 

@@ -126,12 +126,17 @@ def spherical_centre(
             threshold = torch.stack([
                 torch.kthvalue(depth[i][valid[i]], int(k)).values if k > 0 else torch.tensor(0.0)
                 for i, k in enumerate(ks.tolist())])[:, None]
-        above = valid & (depth > threshold)
-        ties = valid & (depth == threshold)
+        # threshold > 0 whenever k > 0, so these exclude invalid (zero) pixels by themselves.
+        above = depth > threshold if int(ks.min()) > 0 else valid & (depth > threshold)
+        ties = depth == threshold if int(ks.min()) > 0 else valid & (depth == threshold)
         need = (n_valid - ks - above.sum(1))[:, None]
-        keep = above | (ties & (ties.flip(1).cumsum(1).flip(1) <= need))
+        n_ties = ties.sum(1, keepdim=True)
+        if bool((n_ties == need).all()):  # the usual case: every tie is kept (often just the k-th value)
+            keep = above | ties
+        else:
+            keep = above | (ties & (ties.flip(1).cumsum(1).flip(1) <= need))
         kept = torch.where(keep, depth, 0.0)
-        n_keep = (kept > 0).sum(1).to(torch.float64)  # [F]
+        n_keep = (n_valid - ks).to(torch.float64)  # [F]: exactly n - k kept by construction
         weighted = (kept @ pix32).to(torch.float64)  # [F, 3]: sum of z [u, v, 1] over kept pixels
         sl = slice(t0, t1)
         sums = n_keep[:, None] * centres[sl] + (world_from_cam_rot[sl] @ (inv_K[sl] @ weighted[..., None]))[..., 0]
@@ -172,7 +177,8 @@ def build_panorama(
     cam_centres = camera_centers(inputs.cam_from_world)
     b = ((cam_centres - centre) @ rot_pano.T).to(_F32)  # [T, 3]
     centre_depth = (inputs.cam_from_world[:, :3, :3] @ centre + inputs.cam_from_world[:, :3, 3])[:, 2]  # [T]
-    omega_min = (centre_depth - search_radius).clamp_min(0.0).to(_F32)  # Omega_R: z >= depth of P^c - R
+    # Omega_R: z >= depth of P^c - R; the floor keeps invalid (zero-depth) pixels out by itself.
+    omega_min = (centre_depth - search_radius).clamp_min(1e-6).to(_F32)
     pix = _homogeneous_pixels(img_h, img_w).to(_F32).T.contiguous()  # [3, N]
     num_pix = img_h * img_w
     dummy = height * width  # invalid pixels scatter into this extra slot
@@ -186,10 +192,12 @@ def build_panorama(
     num_points = spanning_half = 0
     u_scale, v_scale = width / (2 * math.pi), -height / math.pi
     point_ids = None
+    id_offset = 0
     for t0, t1 in _frame_chunks(num_frames, num_pix, chunk_points):
         nf = t1 - t0
         if point_ids is None or point_ids.shape[0] < nf:
             point_ids = torch.arange(nf * num_pix, dtype=torch.int64).view(nf, num_pix)
+            id_offset = 0
         z = torch.from_numpy(np.array(inputs.depth_m[t0:t1], dtype=np.float32)).reshape(nf, num_pix)
         valid = z > 0  # [F, N]
         in_omega = z >= omega_min[t0:t1, None]  # Omega_R (module docstring)
@@ -201,16 +209,18 @@ def build_panorama(
         col = torch.atan2(y, x).mul_(u_scale).add_(width / 2).to(torch.int32).clamp_(max=width - 1)
         row = torch.atan2(zz, rho).mul_(v_scale).add_(height / 2).to(torch.int32).clamp_(0, height - 1)
         del p, x, y, zz, rho
-        idx = torch.where(valid, row * width + col, dummy).long()  # [F, N]
+        idx = row * width + col
+        all_valid = bool(valid.all())
+        idx = (idx if all_valid else torch.where(valid, idx, dummy)).long()  # [F, N]
         # Key: nearest first (distance's float bits without the 8 lowest mantissa bits), then the point id.
-        key = (dist.view(torch.int32) >> 8).to(torch.int64).bitwise_left_shift_(_POINT_ID_BITS)
-        key.add_(point_ids[:nf]).add_(t0 * num_pix)
+        point_ids[:nf].add_(t0 * num_pix - id_offset)  # this chunk's global ids t * N + pixel
+        id_offset = t0 * num_pix
+        key = torch.add(point_ids[:nf], (dist.view(torch.int32) >> 8).to(torch.int64), alpha=1 << _POINT_ID_BITS)
         keys.scatter_reduce_(0, idx.reshape(-1), key.reshape(-1), "amin")
         del key, dist
-        num_points += int(valid.sum())
+        num_points += nf * num_pix if all_valid else int(valid.sum())
 
         # M_t hulls: per (frame, row) leftmost and rightmost column of the Omega_R points.
-        in_omega &= valid
         seg = (row + (torch.arange(nf, dtype=torch.int32) * height)[:, None]).reshape(-1).long()
         row_min = torch.full((nf * height,), width, dtype=torch.int32)
         row_max = torch.full((nf * height,), -1, dtype=torch.int32)

@@ -21,7 +21,7 @@ class PanoramaStats(BaseModel):
     model_config = _FROZEN
     num_points: int = Field(ge=0, description="Points projected (valid depth pixels of all frames).")
     observed_fraction: float = Field(ge=0, le=1, description="Sphere (solid angle) observed by at least one frame.")
-    frames_spanning_half_width: int = Field(ge=0, description="Frames whose M_t hull spans over half the panorama width.")
+    frames_spanning_half_width: int = Field(ge=0, description="Frames whose M_t hull spans over half the width.")
     seconds: float = Field(ge=0, description="Build time.")
 
 

@@ -1,0 +1,20 @@
+"""The benchmarks run and report what they claim (on tiny inputs; the real
+runs are ``pastel bench ...``)."""
+
+from bench.panorama import bench_panorama
+from bench.synth import bench_synth
+
+
+def test_bench_synth_reports_each_preset():
+    out = bench_synth(["tiny"])
+    (row,) = out["results"]
+    assert row["preset"] == "tiny" and row["frames"] > 0 and row["seconds_wall"] > 0
+    assert row["meets_target"] is None  # tiny has no target
+
+
+def test_bench_panorama_on_the_tiny_scene(tiny_scene):
+    out = bench_panorama(tiny_scene, repeats=1)
+    assert out["points"] > 0 and out["build_seconds"] > 0 and out["kernel_seconds"] > 0
+    assert out["ratio"] == out["build_seconds"] / out["kernel_seconds"]
+    assert 0 < out["rss_before_build_gib"] <= out["peak_rss_gib"] < 4
+    assert set(out["meets"]) == {"ratio", "peak_memory", "planning"}

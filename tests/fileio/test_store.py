@@ -108,3 +108,10 @@ def test_png_read_errors(tmp_path):
     bad.write_bytes(bad.read_bytes()[:30])
     with pytest.raises(ArtifactError, match="decodable"):
         read_png(bad)
+
+
+def test_atomic_writes_get_the_usual_permissions(tmp_path):
+    from pastel_core.fileio.atomic import FILE_MODE, atomic_write_text
+
+    atomic_write_text(tmp_path / "report.json", "{}")
+    assert (tmp_path / "report.json").stat().st_mode & 0o777 == FILE_MODE

@@ -69,11 +69,12 @@ def test_centre_ignores_the_near_30_percent():
     assert torch.allclose(centre, far.mean(0), atol=1e-5)
 
 
-def test_build_matches_a_plain_reference():
+@pytest.mark.parametrize("chunk_points", [300, 400, 10_000])  # 1 frame per chunk; 2, 2, 1 frames; all at once
+def test_build_matches_a_plain_reference(chunk_points):
     inp = _inputs()
     W = H = 64
     alpha = math.radians(60)
-    out = build_panorama(inp, W, H, 0.3, alpha, chunk_points=300)  # several chunks
+    out = build_panorama(inp, W, H, 0.3, alpha, chunk_points=chunk_points)
     # Reference: every point, in plain loops.
     centre = out.centre_in_world
     pts = _world_points(inp)

@@ -191,6 +191,7 @@ def build_panorama(
     hull_sizes = np.zeros(num_frames, np.int64)
     num_points = spanning_half = 0
     u_scale, v_scale = width / (2 * math.pi), -height / math.pi
+    u_offset, v_offset = torch.tensor(width / 2, dtype=_F32), torch.tensor(height / 2, dtype=_F32)
     point_ids = None
     id_offset = 0
     for t0, t1 in _frame_chunks(num_frames, num_pix, chunk_points):
@@ -201,13 +202,13 @@ def build_panorama(
         z = torch.from_numpy(np.array(inputs.depth_m[t0:t1], dtype=np.float32)).reshape(nf, num_pix)
         valid = z > 0  # [F, N]
         in_omega = z >= omega_min[t0:t1, None]  # Omega_R (module docstring)
-        p = torch.matmul(A[t0:t1], pix).mul_(z[:, None]).add_(b[t0:t1, :, None])  # [F, 3, N]
+        p = torch.addcmul(b[t0:t1, :, None], torch.matmul(A[t0:t1], pix), z[:, None])  # [F, 3, N]
         x, y, zz = p.unbind(1)
         rho = torch.hypot(x, y)
         dist = torch.hypot(rho, zz)
         # u in [0, W]: theta = pi exactly maps to the last column instead of wrapping to 0.
-        col = torch.atan2(y, x).mul_(u_scale).add_(width / 2).to(torch.int32).clamp_(max=width - 1)
-        row = torch.atan2(zz, rho).mul_(v_scale).add_(height / 2).to(torch.int32).clamp_(0, height - 1)
+        col = torch.add(u_offset, torch.atan2(y, x), alpha=u_scale).to(torch.int32).clamp_(max=width - 1)
+        row = torch.add(v_offset, torch.atan2(zz, rho), alpha=v_scale).to(torch.int32).clamp_(0, height - 1)
         del p, x, y, zz, rho
         idx = row * width + col
         all_valid = bool(valid.all())

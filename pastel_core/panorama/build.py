@@ -202,7 +202,7 @@ def build_panorama(
         z = torch.from_numpy(np.array(inputs.depth_m[t0:t1], dtype=np.float32)).reshape(nf, num_pix)
         valid = z > 0  # [F, N]
         in_omega = z >= omega_min[t0:t1, None]  # Omega_R (module docstring)
-        p = torch.addcmul(b[t0:t1, :, None], torch.matmul(A[t0:t1], pix), z[:, None])  # [F, 3, N]
+        p = torch.matmul(A[t0:t1], pix).mul_(z[:, None]).add_(b[t0:t1, :, None])  # [F, 3, N] (addcmul: slower)
         x, y, zz = p.unbind(1)
         rho = torch.hypot(x, y)
         dist = torch.hypot(rho, zz)

@@ -28,7 +28,7 @@ from pastel_core.geometry.camera import backproject_depth
 from pastel_core.geometry.equirect import angles_from_points, pixel_index, uv_from_angles
 from pastel_core.geometry.se3 import se3_inverse, transform_points
 from pastel_core.panorama.build import PanoramaInputs, build_panorama
-from pastel_core.panorama.stage import PanoramaConfig
+from pastel_core.panorama.stage import PanoramaConfig, split_hulls
 from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
 from pastel_core.trajectory.config import SourceSchedule
@@ -128,8 +128,7 @@ def bench_panorama(scene: Path | None = None, repeats: int = 3) -> dict:
             kernel_times += _time(kernels, 1)
         geo = PanoramaGeometry(built.centre_in_world, built.pano_from_world, built.world_up, cfg.width_px,
                                cfg.height_px, math.radians(cfg.alpha_deg), built.median_distance_m,
-                               [built.hull_uv[built.hull_offsets[t]:built.hull_offsets[t + 1]]
-                                for t in range(len(built.hull_offsets) - 1)])
+                               split_hulls(built.hull_uv, built.hull_offsets))
         planning = _time(lambda: plan_panorama(inputs.cam_from_world, geo, 8, 49, SourceSchedule.VIDEO), repeats)
         memory = _peak_memory(art, tmp / "store", cfg)
     build_s, kernel_s = min(build_times), min(kernel_times)

@@ -64,8 +64,11 @@ def build_panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: Artif
     )
 
 
+def split_hulls(hull_uv: np.ndarray, hull_offsets: np.ndarray) -> list[np.ndarray]:
+    """Per-frame M_t hulls from the packed ``[K, 2]`` vertices and ``[T + 1]`` offsets."""
+    return [hull_uv[hull_offsets[t]:hull_offsets[t + 1]] for t in range(len(hull_offsets) - 1)]
+
+
 def load_hulls(panorama: PanoramaArtifact, store: ArtifactStore) -> list[np.ndarray]:
     """M_t hulls per frame from the panorama artifact."""
-    uv = store.get_array(panorama.hull_uv)
-    off = store.get_array(panorama.hull_offsets)
-    return [uv[off[t]:off[t + 1]] for t in range(len(off) - 1)]
+    return split_hulls(store.get_array(panorama.hull_uv), store.get_array(panorama.hull_offsets))

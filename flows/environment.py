@@ -35,6 +35,9 @@ def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
         "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_BATCH_SIZE": "200",
         "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_READ_BATCH_SIZE": "50",
         "PREFECT_TASKS_RUNNER_THREAD_POOL_MAX_WORKERS": "4",
+        # Compiled Numba kernels (pastel_core.panorama.kernels) are cached here, not next to an
+        # installed package (often read-only) nor in $HOME; numba reads it at import.
+        "NUMBA_CACHE_DIR": str(work_dir / "cache" / "numba"),
     }
     applied = {}
     for key, value in defaults.items():

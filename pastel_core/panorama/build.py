@@ -11,22 +11,27 @@ stays bounded by ``chunk_points`` whatever the video length:
    foreground (dynamic) objects, which are near *within each frame*; a global
    threshold would instead drop whole frames that happen to be closer to the
    scene and bias P^c towards the far frames. Per frame also needs no global
-   sort. The sum of a frame's points needs no back-projection:
+   sort: an exact two-level radix select on the depth's float bits finds the
+   k-th depth of each frame (``kernels.frame_far_sums``). The sum of a frame's
+   points needs no back-projection:
    ``sum_j (C + z_j R^T K^-1 [u_j, v_j, 1]) = n C + R^T K^-1 sum_j z_j [u_j, v_j, 1]``.
    The median distance to P^c (for the search radius R) is taken over a fixed
    regular subsample of the pixels (every ``median_stride``-th row and column).
-2. Projection: ``p_in_pano = z (A_t [u, v, 1]) + b_t`` with one 3x3 ``A_t`` and
-   offset ``b_t`` per frame, angles, pixel index, and one ``scatter_reduce``
-   (amin) of an int64 key ``float_bits(distance) << 24 | rgb24`` per point: the
-   nearest point's distance and colour in a single deterministic pass
-   (positive float32 bit patterns order like the floats).
+2. Projection (``kernels.project_frames``, one fused pass per point):
+   ``p_in_pano = z (A_t [u, v, 1]) + b_t`` with one 3x3 ``A_t`` and offset
+   ``b_t`` per frame, angles, pixel index, and a z-buffer minimum of an int64
+   key ``(float_bits(distance) >> 8) << 40 | t * N + pixel`` per point: the
+   nearest point's distance and its id (hence colour) in one deterministic
+   pass (positive float32 bit patterns order like the floats; equal
+   distances go to the lower id). The same pass counts each panorama pixel
+   once per frame and records the M_t row extremes.
 
 M_t is kept as the convex hull of frame t's points in Omega_R, in integer
 panorama pixels: the trajectory search maximises a linear function over M_t,
 and the maximum of a linear function over a point set is attained on its hull.
 The hull of integer points equals the hull of each row's leftmost and
-rightmost point, so two per-row reductions and one small ``cv2.convexHull``
-per frame give it exactly (at pixel precision).
+rightmost point, so the per-row extremes and a monotone chain over them
+(``kernels.row_extreme_hulls``) give it exactly (at pixel precision).
 
 Omega_R (the paper's "valid region", a reading of "a valid search radius
 constraint R based on the 3D scene depth"): the points of frame t whose depth
@@ -42,7 +47,6 @@ panorama (``frames_spanning_half_width`` counts them).
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import torch
 from jaxtyping import Float
@@ -51,11 +55,10 @@ from torch import Tensor
 from pastel_core.geometry.camera import pixel_grid
 from pastel_core.geometry.equirect import pixel_solid_angles
 from pastel_core.geometry.se3 import camera_centers
+from pastel_core.panorama import kernels
 from pastel_core.panorama.frame import estimate_world_up, mean_viewing_direction, pano_from_world
 
 _F32 = torch.float32
-_EMPTY_KEY = torch.iinfo(torch.int64).max
-_POINT_ID_BITS = 40  # z-buffer key: 23 bits of distance, then the point id t * N + pixel
 
 
 @dataclass(frozen=True)
@@ -97,52 +100,36 @@ def _homogeneous_pixels(height: int, width: int) -> Float[Tensor, "N 3"]:
     return torch.cat([uv, torch.ones_like(uv[:, :1])], -1)
 
 
+def _depth_chunk(depth_m: np.ndarray, t0: int, t1: int) -> np.ndarray:
+    """Frames ``t0:t1`` as a C-contiguous float32 [F, N] array (a view of a memory map when possible)."""
+    return np.ascontiguousarray(depth_m[t0:t1], dtype=np.float32).reshape(t1 - t0, -1)
+
+
 def spherical_centre(
     inputs: PanoramaInputs, near_fraction: float, chunk_points: int, median_stride: int
-) -> tuple[Float[Tensor, "3"], float]:
-    """P^c (mean of each frame's far ``1 - near_fraction`` points) and the
-    median distance to it over a regular pixel subsample."""
+) -> tuple[Float[Tensor, "3"], float, int]:
+    """P^c (mean of each frame's far ``1 - near_fraction`` points), the median
+    distance to it over a regular pixel subsample, and the number of valid points."""
     num_frames, height, width = inputs.depth_m.shape
     pix = _homogeneous_pixels(height, width)  # [N, 3] float64
-    pix32 = pix.to(_F32)
-    num_pix = height * width
+    u_pix, v_pix = np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64)
     inv_K = torch.linalg.inv(inputs.intrinsics)
     world_from_cam_rot = inputs.cam_from_world[:, :3, :3].transpose(1, 2)
     centres = camera_centers(inputs.cam_from_world)
     sub = (torch.arange(0, height, median_stride)[:, None] * width + torch.arange(0, width, median_stride)).reshape(-1)
     total = torch.zeros(3, dtype=torch.float64)
-    count = 0
+    count = num_valid = 0
     samples = []
     for t0, t1 in _frame_chunks(num_frames, height * width, chunk_points):
-        depth = torch.from_numpy(np.array(inputs.depth_m[t0:t1], dtype=np.float32)).reshape(t1 - t0, -1)
-        # Keep exactly the n - k farthest valid pixels (k = near_fraction * n); among ties at the threshold
-        # the lowest pixel indices count as nearer (a stable sort's order), so the result is deterministic.
-        valid = depth > 0
-        n_valid = valid.sum(1)
-        ks = (near_fraction * n_valid).long()
-        if bool((n_valid == num_pix).all()) and bool((ks == ks[0]).all()) and int(ks[0]) > 0:
-            threshold = torch.kthvalue(depth, int(ks[0]), dim=1).values[:, None]  # one call per chunk
-        else:
-            threshold = torch.stack([
-                torch.kthvalue(depth[i][valid[i]], int(k)).values if k > 0 else torch.tensor(0.0)
-                for i, k in enumerate(ks.tolist())])[:, None]
-        # threshold > 0 whenever k > 0, so these exclude invalid (zero) pixels by themselves.
-        above = depth > threshold if int(ks.min()) > 0 else valid & (depth > threshold)
-        ties = depth == threshold if int(ks.min()) > 0 else valid & (depth == threshold)
-        need = (n_valid - ks - above.sum(1))[:, None]
-        n_ties = ties.sum(1, keepdim=True)
-        if bool((n_ties == need).all()):  # the usual case: every tie is kept (often just the k-th value)
-            keep = above | ties
-        else:
-            keep = above | (ties & (ties.flip(1).cumsum(1).flip(1) <= need))
-        kept = torch.where(keep, depth, 0.0)
-        n_keep = (n_valid - ks).to(torch.float64)  # [F]: exactly n - k kept by construction
-        weighted = (kept @ pix32).to(torch.float64)  # [F, 3]: sum of z [u, v, 1] over kept pixels
+        depth = _depth_chunk(inputs.depth_m, t0, t1)
+        weighted, n_keep, n_valid = kernels.frame_far_sums(depth, u_pix, v_pix, near_fraction)
+        num_valid += int(n_valid.sum())
+        weighted, n_keep = torch.from_numpy(weighted), torch.from_numpy(n_keep).to(torch.float64)
         sl = slice(t0, t1)
         sums = n_keep[:, None] * centres[sl] + (world_from_cam_rot[sl] @ (inv_K[sl] @ weighted[..., None]))[..., 0]
         total += sums.sum(0)
         count += int(n_keep.sum())
-        zs = depth[:, sub].to(torch.float64)  # [F, S]
+        zs = torch.from_numpy(depth[:, sub.numpy()]).to(torch.float64)  # [F, S]
         rays = pix[sub] @ inv_K[sl].transpose(1, 2)  # [F, S, 3], z = 1
         pts = centres[sl, None] + (zs[..., None] * rays) @ world_from_cam_rot[sl].transpose(1, 2)
         samples.append(pts[zs > 0])
@@ -150,7 +137,7 @@ def spherical_centre(
         raise ValueError("no valid depth in any frame: cannot place the spherical centre")
     centre = total / count
     median = float(torch.cat(samples).sub_(centre).norm(dim=-1).median())
-    return centre, median
+    return centre, median, num_valid
 
 
 def build_panorama(
@@ -166,7 +153,7 @@ def build_panorama(
     num_frames, img_h, img_w = inputs.depth_m.shape
     world_up = inputs.world_up if inputs.world_up is not None else estimate_world_up(inputs.cam_from_world)
     world_up = (world_up / world_up.norm()).to(torch.float64)
-    centre, median = spherical_centre(inputs, near_fraction, chunk_points, median_stride)
+    centre, median, num_points = spherical_centre(inputs, near_fraction, chunk_points, median_stride)
     search_radius = median * math.tan(alpha_rad / 2)
     pano_T = pano_from_world(centre, world_up, mean_viewing_direction(inputs.cam_from_world))
 
@@ -179,83 +166,37 @@ def build_panorama(
     centre_depth = (inputs.cam_from_world[:, :3, :3] @ centre + inputs.cam_from_world[:, :3, 3])[:, 2]  # [T]
     # Omega_R: z >= depth of P^c - R; the floor keeps invalid (zero-depth) pixels out by itself.
     omega_min = (centre_depth - search_radius).clamp_min(1e-6).to(_F32)
-    pix = _homogeneous_pixels(img_h, img_w).to(_F32).T.contiguous()  # [3, N]
     num_pix = img_h * img_w
-    dummy = height * width  # invalid pixels scatter into this extra slot
-    if num_frames * num_pix >= 1 << _POINT_ID_BITS:
-        raise ValueError(f"{num_frames * num_pix} points exceed the z-buffer key's {_POINT_ID_BITS}-bit point ids")
-
-    keys = torch.full((dummy + 1,), _EMPTY_KEY, dtype=torch.int64)
-    frame_count = torch.zeros(dummy + 1, dtype=torch.int32)
-    hull_parts: list[np.ndarray] = []
-    hull_sizes = np.zeros(num_frames, np.int64)
-    num_points = spanning_half = 0
-    u_scale, v_scale = width / (2 * math.pi), -height / math.pi
-    u_offset, v_offset = torch.tensor(width / 2, dtype=_F32), torch.tensor(height / 2, dtype=_F32)
-    point_ids = None
-    id_offset = 0
+    u_pix, v_pix = np.arange(img_w, dtype=np.float32), np.arange(img_h, dtype=np.float32)
+    A_np, b_np, omega_np = A.numpy(), b.numpy(), omega_min.numpy()
+    zbuffers = kernels.new_zbuffers(num_frames, height * width)
+    row_min = np.empty((num_frames, height), np.int32)
+    row_max = np.empty((num_frames, height), np.int32)
     for t0, t1 in _frame_chunks(num_frames, num_pix, chunk_points):
-        nf = t1 - t0
-        if point_ids is None or point_ids.shape[0] < nf:
-            point_ids = torch.arange(nf * num_pix, dtype=torch.int64).view(nf, num_pix)
-            id_offset = 0
-        z = torch.from_numpy(np.array(inputs.depth_m[t0:t1], dtype=np.float32)).reshape(nf, num_pix)
-        valid = z > 0  # [F, N]
-        in_omega = z >= omega_min[t0:t1, None]  # Omega_R (module docstring)
-        p = torch.matmul(A[t0:t1], pix).mul_(z[:, None]).add_(b[t0:t1, :, None])  # [F, 3, N] (addcmul: slower)
-        x, y, zz = p.unbind(1)
-        rho = torch.hypot(x, y)
-        dist = torch.hypot(rho, zz)
-        # u in [0, W]: theta = pi exactly maps to the last column instead of wrapping to 0.
-        col = torch.add(u_offset, torch.atan2(y, x), alpha=u_scale).to(torch.int32).clamp_(max=width - 1)
-        row = torch.add(v_offset, torch.atan2(zz, rho), alpha=v_scale).to(torch.int32).clamp_(0, height - 1)
-        del p, x, y, zz, rho
-        idx = row * width + col
-        all_valid = bool(valid.all())
-        idx = (idx if all_valid else torch.where(valid, idx, dummy)).long()  # [F, N]
-        # Key: nearest first (distance's float bits without the 8 lowest mantissa bits), then the point id.
-        point_ids[:nf].add_(t0 * num_pix - id_offset)  # this chunk's global ids t * N + pixel
-        id_offset = t0 * num_pix
-        key = torch.add(point_ids[:nf], (dist.view(torch.int32) >> 8).to(torch.int64), alpha=1 << _POINT_ID_BITS)
-        keys.scatter_reduce_(0, idx.reshape(-1), key.reshape(-1), "amin")
-        del key, dist
-        num_points += nf * num_pix if all_valid else int(valid.sum())
+        depth = _depth_chunk(inputs.depth_m, t0, t1)
+        rgb = np.ascontiguousarray(inputs.rgb[t0:t1], dtype=np.uint8).reshape(t1 - t0, num_pix, 3)
+        kernels.project_frames(depth, rgb, A_np[t0:t1], b_np[t0:t1], omega_np[t0:t1], u_pix, v_pix, width, height,
+                               zbuffers, row_min[t0:t1], row_max[t0:t1], t0)
+    rgb_pano = np.empty((height, width, 3), np.uint8)
+    distance = np.empty((height, width), np.float32)
+    frame_count = np.empty((height, width), np.uint16)
+    kernels.merge_blocks(zbuffers, rgb_pano.reshape(-1, 3), distance.reshape(-1), frame_count.reshape(-1))
+    del zbuffers
 
-        # M_t hulls: per (frame, row) leftmost and rightmost column of the Omega_R points.
-        seg = (row + (torch.arange(nf, dtype=torch.int32) * height)[:, None]).reshape(-1).long()
-        row_min = torch.full((nf * height,), width, dtype=torch.int32)
-        row_max = torch.full((nf * height,), -1, dtype=torch.int32)
-        row_min.scatter_reduce_(0, seg, torch.where(in_omega, col, width).reshape(-1), "amin")
-        row_max.scatter_reduce_(0, seg, torch.where(in_omega, col, -1).reshape(-1), "amax")
-        row_min, row_max = row_min.reshape(nf, height).numpy(), row_max.reshape(nf, height).numpy()
-        for i, t in enumerate(range(t0, t1)):
-            frame_count.index_put_((idx[i],), frame_count[idx[i]] + 1)  # +1 once per pixel per frame
-            rows = np.nonzero(row_max[i] >= 0)[0]
-            if rows.size == 0:
-                continue
-            cand = np.concatenate([np.stack([row_min[i, rows], rows], -1), np.stack([row_max[i, rows], rows], -1)])
-            hull = cv2.convexHull(cand.astype(np.int32)).reshape(-1, 2)
-            hull_parts.append(hull)
-            hull_sizes[t] = len(hull)
-            spanning_half += int(hull[:, 0].max() - hull[:, 0].min()) > width // 2
+    # M_t hulls from each frame's per-row extreme columns (module docstring).
+    hull_buf = np.empty((num_frames, 2 * height, 2), np.int32)
+    hull_sizes = np.empty(num_frames, np.int64)
+    kernels.row_extreme_hulls(row_min, row_max, hull_buf, hull_sizes)
+    hull_uv = np.concatenate([hull_buf[t, :n] for t, n in enumerate(hull_sizes)]) if num_frames else hull_buf[:0, 0]
+    spans = [int(np.ptp(hull_buf[t, :n, 0])) for t, n in enumerate(hull_sizes) if n > 0]
+    spanning_half = sum(span > width // 2 for span in spans)
 
-    keys, frame_count = keys[:dummy], frame_count[:dummy]
-    observed = keys != _EMPTY_KEY
-    winner = torch.where(observed, keys & ((1 << _POINT_ID_BITS) - 1), 0)  # global point id t * N + pixel
-    dist_bits = torch.where(observed, (keys >> _POINT_ID_BITS) << 8, 0).to(torch.int32)
-    distance = dist_bits.view(_F32).reshape(height, width)
-    rgb_flat = inputs.rgb.reshape(num_frames * num_pix, 3)
-    win = winner[observed].numpy()
-    rgb_pano = np.zeros((height * width, 3), np.uint8)
-    rgb_pano[observed.numpy()] = rgb_flat[win]
     solid = pixel_solid_angles(width, height)
-    observed_fraction = float(solid.reshape(-1)[observed].sum() / (4 * math.pi))
+    observed_fraction = float(solid[torch.from_numpy(distance > 0)].sum() / (4 * math.pi))
     offsets = np.concatenate([[0], np.cumsum(hull_sizes)])
-    hull_uv = np.concatenate(hull_parts).astype(np.int32) if hull_parts else np.zeros((0, 2), np.int32)
     return PanoramaBuild(
         centre_in_world=centre, world_up=world_up, pano_from_world=pano_T,
-        rgb=rgb_pano.reshape(height, width, 3), distance_m=distance.numpy().copy(),
-        frame_count=frame_count.clamp_(max=65535).numpy().astype(np.uint16).reshape(height, width),
+        rgb=rgb_pano, distance_m=distance, frame_count=frame_count,
         hull_uv=hull_uv, hull_offsets=offsets.astype(np.int64), median_distance_m=median,
         search_radius_m=search_radius, num_points=num_points, observed_fraction=observed_fraction,
         frames_spanning_half_width=spanning_half,

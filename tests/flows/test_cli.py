@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _pastel(*args, env_extra=None, cwd=ROOT):
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "NUMBA_CACHE_DIR"))}
     env.update(env_extra or {})
     return subprocess.run([sys.executable, "-m", "flows.cli", *map(str, args)], capture_output=True, text=True,
                           env=env, cwd=cwd, timeout=600)
@@ -46,7 +46,8 @@ def test_run_twice_then_inspect(tiny_scene, tmp_path):
     assert [s["cache_hit"] for s in report["stages"]] == [True, True, True]
     assert (work / "prefect" / "prefect.db").exists()
     assert (work / "store" / "prefect" / "results").is_dir()
-    assert not (home / ".prefect").exists()
+    assert (work / "cache" / "numba").is_dir()  # compiled kernels
+    assert not any(home.iterdir()), sorted(home.rglob("*"))
     result = _pastel("inspect", tmp_path / "b", "--json", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     payload = json.loads(result.stdout)

@@ -49,7 +49,7 @@ def test_centre_matches_a_per_frame_sort_reference(quantised):
         kept.append(p[order[k:]])
     expected = torch.cat(kept).mean(0)
     for chunk in (10_000, 200, 1):  # streaming must not change the result
-        centre, median = spherical_centre(inp, 0.3, chunk, 1)
+        centre, median, _ = spherical_centre(inp, 0.3, chunk, 1)
         assert torch.allclose(centre, expected, atol=1e-4)
     all_pts = torch.cat([pts[t][depth[t] > 0] for t in range(len(pts))])
     assert median == pytest.approx(float((all_pts - centre).norm(dim=-1).median()), rel=1e-6)
@@ -63,7 +63,7 @@ def test_centre_ignores_the_near_30_percent():
     n = depth[0].size
     depth.reshape(3, -1)[:, : int(0.3 * n)] = 1.0
     inp = PanoramaInputs(depth, inp.rgb, inp.cam_from_world, inp.intrinsics, UP)
-    centre, _ = spherical_centre(inp, 0.3, 10_000, 1)
+    centre, _, _ = spherical_centre(inp, 0.3, 10_000, 1)
     pts = _world_points(inp)
     far = torch.cat([pts[t][torch.from_numpy(depth[t]).reshape(-1) > 2] for t in range(3)])
     assert torch.allclose(centre, far.mean(0), atol=1e-5)
@@ -100,7 +100,7 @@ def test_build_matches_a_plain_reference(chunk_points):
         omega = z >= max(0.0, centre_depth - out.search_radius_m)
         cand = torch.stack([col[omega], row[omega]], -1).numpy().astype(np.int32)
         hulls_ref.append(cv2.convexHull(cand).reshape(-1, 2))
-    np.testing.assert_allclose(out.distance_m, dist_ref, rtol=1e-4)  # the key keeps 15 mantissa bits
+    np.testing.assert_allclose(out.distance_m, dist_ref, rtol=1e-6)  # float32 against float64
     np.testing.assert_array_equal(out.rgb, rgb_ref)
     np.testing.assert_array_equal(out.frame_count, np.array([len(s) for s in frames_ref]).reshape(H, W))
     for t, ref in enumerate(hulls_ref):

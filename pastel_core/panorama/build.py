@@ -34,14 +34,17 @@ rightmost point, so the per-row extremes and a monotone chain over them
 (``kernels.row_extreme_hulls``) give it exactly (at pixel precision).
 
 Omega_R (the paper's "valid region", a reading of "a valid search radius
-constraint R based on the 3D scene depth"): the points of frame t whose depth
-reaches at least to within R of the spherical centre's depth in that frame,
-``z >= z_t(P^c) - R`` with ``R = median(|p - P^c|) tan(alpha / 2)``. Nearer
-points are foreground between the camera and the scene; seen from P^c they
-lie towards the cameras, at the panorama's left and right edges, and would
-otherwise win the horizontal searches with views blocked by them. In
-room-scale scenes a frame's Omega_R points can still span more than half the
-panorama (``frames_spanning_half_width`` counts them).
+constraint R based on the 3D scene depth" that keeps the start point "a safe
+distance from foreground objects"): the points of frame t at least R beyond
+the spherical centre's depth in that frame, ``z >= z_t(P^c) + R`` with
+``R = median(|p - P^c|) tan(alpha / 2)``: the background behind P^c. Nearer
+points (foreground between the camera and P^c, and the floor or walls beside
+the camera) lie, seen from P^c, towards the cameras or sideways; with them,
+every frame's M_t wrapped around the panorama (all 48 frames of each demo
+scene spanned over half its width with ``z >= z_t(P^c) - R``) and the search
+of Eq. 6 picked arbitrary frames. With this reading no demo frame spans half
+the width (``frames_spanning_half_width``), and the horizontal searches pick
+the first and last frames of a panning video.
 """
 
 import math
@@ -164,8 +167,8 @@ def build_panorama(
     cam_centres = camera_centers(inputs.cam_from_world)
     b = ((cam_centres - centre) @ rot_pano.T).to(_F32)  # [T, 3]
     centre_depth = (inputs.cam_from_world[:, :3, :3] @ centre + inputs.cam_from_world[:, :3, 3])[:, 2]  # [T]
-    # Omega_R: z >= depth of P^c - R; the floor keeps invalid (zero-depth) pixels out by itself.
-    omega_min = (centre_depth - search_radius).clamp_min(1e-6).to(_F32)
+    # Omega_R: z >= depth of P^c + R; the floor keeps invalid (zero-depth) pixels out by itself.
+    omega_min = (centre_depth + search_radius).clamp_min(1e-6).to(_F32)
     num_pix = img_h * img_w
     u_pix, v_pix = np.arange(img_w, dtype=np.float32), np.arange(img_h, dtype=np.float32)
     A_np, b_np, omega_np = A.numpy(), b.numpy(), omega_min.numpy()

@@ -97,9 +97,9 @@ def test_build_matches_a_plain_reference(chunk_points):
                 dist_ref[r, c], rgb_ref[r, c] = d, colours[j]
         centre_depth = float(transform_points(inp.cam_from_world[t], centre[None])[0, 2])
         z = torch.from_numpy(inp.depth_m[t]).reshape(-1)[valid]
-        omega = z >= max(0.0, centre_depth - out.search_radius_m)
+        omega = z >= max(0.0, centre_depth + out.search_radius_m)  # Omega_R: R beyond P^c's depth
         cand = torch.stack([col[omega], row[omega]], -1).numpy().astype(np.int32)
-        hulls_ref.append(cv2.convexHull(cand).reshape(-1, 2))
+        hulls_ref.append(cv2.convexHull(cand).reshape(-1, 2) if len(cand) else cand)
     np.testing.assert_allclose(out.distance_m, dist_ref, rtol=1e-6)  # float32 against float64
     np.testing.assert_array_equal(out.rgb, rgb_ref)
     np.testing.assert_array_equal(out.frame_count, np.array([len(s) for s in frames_ref]).reshape(H, W))

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bench.scenes import bench_scene
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.geometry.camera import backproject_depth
@@ -105,11 +106,7 @@ def bench_panorama(scene: Path | None = None, repeats: int = 3) -> dict:
     cfg = PanoramaConfig()
     with tempfile.TemporaryDirectory(prefix="pastel-bench-panorama-") as tmp:
         tmp = Path(tmp)
-        if scene is None:
-            from pastel_core.synth.generate import generate_scene
-
-            scene = tmp / "bench"
-            generate_scene(scene, "bench", seed=0)
+        scene = bench_scene(scene, tmp)
         art = _ingest(scene, tmp / "store")
         inputs = _inputs(art, tmp / "store")
         args = (cfg.width_px, cfg.height_px, cfg.near_fraction, math.radians(cfg.alpha_deg), cfg.chunk_points,

@@ -1,6 +1,6 @@
 """``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
 
-Stages so far: ingest (1), panorama (3), trajectory (4); every later stage
+Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a); every later stage
 adds its task here, in pipeline order.
 """
 
@@ -13,6 +13,7 @@ from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
+from tasks.expand import expand
 from tasks.ingest import ingest
 from tasks.panorama import panorama
 from tasks.trajectory import trajectory
@@ -29,7 +30,8 @@ def reconstruct_scene(
         source = describe_scene(scene)
         scene_artifact = runner.run("ingest", ingest, source, params.ingest, store)
         pano = runner.run("panorama", panorama, scene_artifact, params.panorama, store)
-        runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
+        plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
+        runner.run("expand", expand, scene_artifact, plan, params.expand, store)
     except Exception:
         runner.write_report(Path(scene).name, Path(scene).resolve(),
                             source.fingerprint if source else None, params, failed=True)

@@ -5,6 +5,7 @@ Each stage adds its config here as it lands; defaults follow the paper.
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.expand.stage import ExpandConfig
 from pastel_core.panorama.stage import PanoramaConfig
 from pastel_core.scenes.ingest import IngestConfig
 from pastel_core.trajectory.config import TrajectoryConfig
@@ -17,3 +18,4 @@ class ReconstructParams(BaseModel):
     ingest: IngestConfig = Field(default_factory=IngestConfig, description="Stage 1: ingest and validate the scene.")
     panorama: PanoramaConfig = Field(default_factory=PanoramaConfig, description="Stage 3: panoramic alignment.")
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig, description="Stage 4: trajectories.")
+    expand: ExpandConfig = Field(default_factory=ExpandConfig, description="Stage 5a: comprehensive view expansion.")

@@ -27,6 +27,7 @@ STAGES: dict[str, StageInfo] = {
     "panorama": StageInfo("panorama", ("panorama", "fileio", "geometry", "artifacts", "errors.py"), 1),
     "trajectory": StageInfo("trajectory", ("trajectory", "panorama", "viz", "fileio", "geometry", "artifacts",
                                            "errors.py"), 1),
+    "expand": StageInfo("expand", ("expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
 }
 
 

@@ -22,6 +22,7 @@ class MediaType(enum.StrEnum):
     EXR = "exr"
     PLY = "ply"
     JSON = "json"
+    MP4 = "mp4"
 
 
 class ArtifactRef(BaseModel):

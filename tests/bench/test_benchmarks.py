@@ -3,6 +3,7 @@ runs are ``pastel bench ...``)."""
 
 from bench.panorama import bench_panorama
 from bench.synth import bench_synth
+from bench.warp import bench_warp
 
 
 def test_bench_synth_reports_each_preset():
@@ -18,3 +19,10 @@ def test_bench_panorama_on_the_tiny_scene(tiny_scene):
     assert out["ratio"] == out["build_seconds"] / out["kernel_seconds"]
     assert 0 < out["rss_before_build_gib"] <= out["peak_rss_gib"] < 4
     assert set(out["meets"]) == {"ratio", "peak_memory", "planning"}
+
+
+def test_bench_warp_on_the_tiny_scene(tiny_scene):
+    out = bench_warp(tiny_scene, max_trajectories=1)
+    assert out["views"] == 49 and out["points_splatted"] > 0
+    assert out["ratio"] == out["splat_seconds"] / out["kernel_seconds"]
+    assert out["static_cloud_points"] <= out["static_pixels"]

@@ -1,0 +1,46 @@
+"""Manifest of the view-expansion stage (paper, Sec. 3.3)."""
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from pastel_core.artifacts.models import ArtifactRef
+
+_FROZEN = ConfigDict(frozen=True, extra="forbid")
+
+
+class WarpedTrajectory(BaseModel):
+    """One trajectory's warped video I_warped = I_static U I_moving."""
+
+    model_config = _FROZEN
+    index: int = Field(ge=0, description="Trajectory index m - 1, as in the trajectory artifact.")
+    rgb: ArtifactRef = Field(description="npy uint8 [L, H, W, 3], 0 where invalid (the paper's -1: see `valid`).")
+    valid: ArtifactRef = Field(description="npy bool [L, H, W], True where a point landed (~valid: invisible).")
+    depth_m: ArtifactRef = Field(description="npy float32 [L, H, W], z in the novel camera, metres, 0 = invalid.")
+    preview: ArtifactRef = Field(description="MP4 preview of the warped video, invalid pixels black.")
+    invisible_fraction: tuple[float, ...] = Field(description="Fraction of invalid pixels per step.")
+
+
+class ExpandStats(BaseModel):
+    """Sizes and time of the view expansion."""
+
+    model_config = _FROZEN
+    num_static_points: int = Field(ge=0, description="Static pixels with valid depth over all frames.")
+    num_after_voxels: int = Field(ge=0, description="Merged static points after voxel downsampling.")
+    num_static_cloud: int = Field(ge=0, description="Merged static points after outlier removal.")
+    voxel_size_m: float = Field(gt=0, description="Voxel size of the merged static cloud.")
+    points_splatted: int = Field(ge=0, description="Points projected over all views (static + moving).")
+    seconds: float = Field(ge=0, description="Wall time of the stage.")
+
+
+class ExpandArtifact(BaseModel):
+    """The warped videos of every trajectory, and the merged static cloud."""
+
+    model_config = _FROZEN
+    schema_version: Literal[1] = 1
+    static_cloud: ArtifactRef = Field(description="PLY of the merged static cloud (world metres, RGB).")
+    trajectories: tuple[WarpedTrajectory, ...] = Field(description="One warped video per trajectory.")
+    stats: ExpandStats
+
+    def refs(self) -> list[ArtifactRef]:
+        return [self.static_cloud] + [r for t in self.trajectories for r in (t.rgb, t.valid, t.depth_m, t.preview)]

@@ -1,0 +1,57 @@
+"""The expand stage on the ``tiny`` synthetic scene: a trajectory's first
+step is an input camera, so its warp must reproduce that frame; the moving
+object comes from the step's own source frame, unvoxelised."""
+
+import cv2
+import numpy as np
+import pytest
+
+from pastel_core.expand.stage import ExpandConfig, expand_views_stage
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
+from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.scenes.source import describe_scene
+from pastel_core.trajectory.config import TrajectoryConfig
+from pastel_core.trajectory.stage import plan_trajectories_stage
+
+
+@pytest.fixture(scope="module")
+def expanded(tiny_scene, tmp_path_factory):
+    store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("expand") / "store"))
+    scene = ingest_scene(describe_scene(tiny_scene), IngestConfig(), store)
+    panorama = build_panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
+    plan = plan_trajectories_stage(scene, panorama, TrajectoryConfig(compare_baselines=False), store)
+    return scene, plan, expand_views_stage(scene, plan, ExpandConfig(), store), store
+
+
+def test_first_step_reproduces_the_input_frame(expanded):
+    scene, plan, art, store = expanded
+    train = scene.splits["train"]
+    frame0 = store.get_array(train.rgb)[0].astype(np.float64)
+    moving0 = store.get_array(train.dynamic_mask)[0] & (store.get_array(train.depth_m)[0] > 0)
+    assert moving0.any()
+    for record, warped in zip(plan.trajectories, art.trajectories, strict=True):
+        assert record.source_frames[0] == 0
+        rgb, valid = store.get_array(warped.rgb)[0], store.get_array(warped.valid)[0]
+        assert valid.mean() > 0.95
+        mse = ((rgb.astype(np.float64) - frame0)[valid] ** 2).mean()
+        # 1-pixel voxels average tiny's 32 x 24 textures (18 dB); a wrong frame or pose scores about 10.
+        assert 10 * np.log10(255**2 / mse) > 16
+        exact = (rgb == frame0.astype(np.uint8)).all(-1)
+        assert exact[moving0 & valid].mean() > 0.9  # moving points are the frame's own pixels
+        assert warped.invisible_fraction[0] == pytest.approx(1 - valid.mean())
+
+
+def test_outputs_are_consistent_and_previews_play(expanded, tmp_path):
+    scene, plan, art, store = expanded
+    train = scene.splits["train"]
+    assert art.stats.num_static_cloud <= art.stats.num_after_voxels <= art.stats.num_static_points
+    assert art.stats.points_splatted > 0
+    for record, warped in zip(plan.trajectories, art.trajectories, strict=True):
+        rgb, valid, depth = (store.get_array(r) for r in (warped.rgb, warped.valid, warped.depth_m))
+        steps = len(record.source_frames)
+        assert rgb.shape == (steps, train.height, train.width, 3)
+        assert ((depth > 0) == valid).all() and (rgb[~valid] == 0).all()
+        cap = cv2.VideoCapture(str(store.path_of(warped.preview)))
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == steps
+        cap.release()

@@ -1,6 +1,6 @@
 """``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
 
-Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a); every later stage
+Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a), prior (5b); every later stage
 adds its task here, in pipeline order.
 """
 
@@ -16,6 +16,7 @@ from pastel_core.scenes.source import describe_scene
 from tasks.expand import expand
 from tasks.ingest import ingest
 from tasks.panorama import panorama
+from tasks.prior import prior
 from tasks.trajectory import trajectory
 
 
@@ -31,7 +32,8 @@ def reconstruct_scene(
         scene_artifact = runner.run("ingest", ingest, source, params.ingest, store)
         pano = runner.run("panorama", panorama, scene_artifact, params.panorama, store)
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
-        runner.run("expand", expand, scene_artifact, plan, params.expand, store)
+        expanded = runner.run("expand", expand, scene_artifact, plan, params.expand, store)
+        runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)
     except Exception:
         runner.write_report(Path(scene).name, Path(scene).resolve(),
                             source.fingerprint if source else None, params, failed=True)

@@ -7,6 +7,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.expand.stage import ExpandConfig
 from pastel_core.panorama.stage import PanoramaConfig
+from pastel_core.prior.stage import PriorConfig
 from pastel_core.scenes.ingest import IngestConfig
 from pastel_core.trajectory.config import TrajectoryConfig
 
@@ -19,3 +20,4 @@ class ReconstructParams(BaseModel):
     panorama: PanoramaConfig = Field(default_factory=PanoramaConfig, description="Stage 3: panoramic alignment.")
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig, description="Stage 4: trajectories.")
     expand: ExpandConfig = Field(default_factory=ExpandConfig, description="Stage 5a: comprehensive view expansion.")
+    prior: PriorConfig = Field(default_factory=PriorConfig, description="Stage 5b: generative prior.")

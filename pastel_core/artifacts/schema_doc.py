@@ -8,14 +8,14 @@ import sys
 
 from pydantic import BaseModel
 
-from pastel_core.artifacts import expand, models, panorama, report, trajectory
+from pastel_core.artifacts import expand, models, panorama, prior, report, trajectory
 
 #: Documented models, in reading order.
 DOCUMENTED: tuple[type[BaseModel], ...] = (
     models.ArtifactRef, models.Sim3, models.SceneSource, models.SplitArtifact, models.IngestStats,
     models.SceneArtifact, panorama.PanoramaStats, panorama.PanoramaArtifact, trajectory.CoverageReport,
     trajectory.TrajectoryRecord, trajectory.TrajectoryArtifact, expand.WarpedTrajectory, expand.ExpandStats,
-    expand.ExpandArtifact, report.StageRecord, report.RunReport,
+    expand.ExpandArtifact, prior.RefinedTrajectory, prior.PriorArtifact, report.StageRecord, report.RunReport,
 )
 
 
@@ -23,7 +23,8 @@ def _type_name(annotation) -> str:
     text = getattr(annotation, "__name__", None) if not getattr(annotation, "__args__", None) else None
     text = text or str(annotation).replace("typing.", "")
     for mod in ("pastel_core.artifacts.models.", "pastel_core.artifacts.report.", "pastel_core.artifacts.panorama.",
-                "pastel_core.artifacts.trajectory.", "pastel_core.artifacts.expand.", "pathlib."):
+                "pastel_core.artifacts.trajectory.", "pastel_core.artifacts.expand.",
+                "pastel_core.artifacts.prior.", "pathlib."):
         text = text.replace(mod, "")
     return text.replace("|", "\\|")
 

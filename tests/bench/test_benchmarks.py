@@ -2,6 +2,7 @@
 runs are ``pastel bench ...``)."""
 
 from bench.panorama import bench_panorama
+from bench.prior import bench_prior
 from bench.synth import bench_synth
 from bench.warp import bench_warp
 
@@ -26,3 +27,13 @@ def test_bench_warp_on_the_tiny_scene(tiny_scene):
     assert out["views"] == 49 and out["points_splatted"] > 0
     assert out["ratio"] == out["splat_seconds"] / out["kernel_seconds"]
     assert out["static_cloud_points"] <= out["static_pixels"]
+
+
+def test_bench_prior_on_the_tiny_scene(tiny_scene):
+    out = bench_prior([tiny_scene])
+    (row,) = out["scenes"]
+    assert row["frames"] > 0 and 0 < row["invisible_fraction"] < 1
+    for name in ("inpaint", "panorama"):
+        assert 0 < row[name]["psnr_invisible"] < 60
+    mean = out["mean_psnr_invisible"]
+    assert out["panorama_beats_inpaint"] == (mean["panorama"] > mean["inpaint"])

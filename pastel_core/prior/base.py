@@ -1,0 +1,74 @@
+"""The generative-prior interface (paper, Sec. 3.3): a warped video in, the
+refined video out, at the same size.
+
+Backends are looked up by name and imported lazily (``make_prior``); none of
+them ever downloads anything. Inputs follow the paper's storage: values in
+[0, 1] and -1 where the warp left a hole.
+"""
+
+import importlib
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from jaxtyping import Bool, Float
+
+from pastel_core.geometry.conventions import INVALID_PIXEL
+
+
+@dataclass(frozen=True)
+class PanoramaLookup:
+    """What the ``panorama`` prior reads of the panorama stage (numpy, world metres)."""
+
+    rgb: np.ndarray  # [Hp, Wp, 3] uint8, 0 = unobserved
+    distance_m: np.ndarray  # [Hp, Wp] float32, 0 = unobserved
+    pano_from_world: np.ndarray  # [4, 4]: rotation and -R P^c
+    median_distance_m: float
+
+
+@dataclass(frozen=True)
+class ViewGeometry:
+    """The cameras of a video's frames, for priors that use geometry."""
+
+    cam_from_world: Float[np.ndarray, "T 4 4"]
+    intrinsics: Float[np.ndarray, "T 3 3"]
+    panorama: PanoramaLookup | None = None
+
+
+@dataclass(frozen=True)
+class PriorInputs:
+    warped: Float[np.ndarray, "T H W 3"]  # [0, 1]; -1 where invalid
+    valid: Bool[np.ndarray, "T H W"]
+    reference: Float[np.ndarray, "R H W 3"]  # input frames, [0, 1]
+    prompt: str | None = None
+    geometry: ViewGeometry | None = None
+
+    def __post_init__(self) -> None:
+        if self.warped.shape[:3] != self.valid.shape or self.warped.shape[-1] != 3:
+            raise ValueError(f"warped {self.warped.shape} and valid {self.valid.shape} disagree: "
+                             "expected [T, H, W, 3] and [T, H, W]")
+        if not np.all(self.warped[~self.valid] == INVALID_PIXEL):
+            raise ValueError("invalid pixels of the warped video must be -1 (the paper's storage)")
+
+
+@runtime_checkable
+class Prior(Protocol):
+    name: str
+
+    def refine(self, inputs: PriorInputs) -> Float[np.ndarray, "T H W 3"]:
+        """The refined video, float32 in [0, 1], the size of ``inputs.warped``."""
+        ...
+
+
+#: Backend name -> "module:factory" (imported only when chosen).
+BACKENDS = {
+    "inpaint": "pastel_core.prior.inpaint:InpaintPrior",
+    "panorama": "pastel_core.prior.panorama:PanoramaPrior",
+}
+
+
+def make_prior(name: str, **options) -> Prior:
+    if name not in BACKENDS:
+        raise ValueError(f"unknown prior backend {name!r}: expected one of {sorted(BACKENDS)}")
+    module, factory = BACKENDS[name].split(":")
+    return getattr(importlib.import_module(module), factory)(**options)

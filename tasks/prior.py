@@ -1,0 +1,19 @@
+"""Stage 5b, prior: the warped videos refined by a generative prior (fills the invisible)."""
+
+from prefect import task
+
+from pastel_core.artifacts.expand import ExpandArtifact
+from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.artifacts.panorama import PanoramaArtifact
+from pastel_core.artifacts.prior import PriorArtifact
+from pastel_core.artifacts.trajectory import TrajectoryArtifact
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.prior.stage import PriorConfig, refine_trajectories_stage
+from tasks.caching import stage_cache_policy
+
+
+@task(name="prior", cache_policy=stage_cache_policy("prior"), persist_result=True, result_serializer="json")
+def prior(scene: SceneArtifact, pano: PanoramaArtifact, plan: TrajectoryArtifact, expanded: ExpandArtifact,
+          cfg: PriorConfig, store: StoreSpec) -> PriorArtifact:
+    """Every trajectory's refined video and its preview."""
+    return refine_trajectories_stage(scene, pano, plan, expanded, cfg, ArtifactStore(store))

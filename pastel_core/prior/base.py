@@ -64,6 +64,7 @@ class Prior(Protocol):
 BACKENDS = {
     "inpaint": "pastel_core.prior.inpaint:InpaintPrior",
     "panorama": "pastel_core.prior.panorama:PanoramaPrior",
+    "trajectorycrafter": "pastel_core.prior.trajectorycrafter:TrajectoryCrafterPrior",
 }
 
 

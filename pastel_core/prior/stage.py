@@ -2,6 +2,7 @@
 configured backend (the ``panorama`` prior by default)."""
 
 import time
+from pathlib import Path
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -22,15 +23,26 @@ class PriorConfig(BaseModel):
     """Generative prior: backend and its options."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    backend: str = Field("panorama", description="inpaint | panorama (offline); more backends by name.")
+    backend: str = Field("panorama", description="inpaint | panorama (offline) | trajectorycrafter (CUDA).")
     num_reference: int = Field(10, ge=1, description="Input frames passed as reference (TrajectoryCrafter: 10).")
     prompt: str | None = Field(None, description="Optional text prompt for backends that take one.")
     inpaint_radius_px: int = Field(3, ge=1, description="OpenCV inpainting radius.")
     temporal_weight: float = Field(0.5, ge=0, lt=1, description="Weight of the previous frame's fill in a hole.")
     panorama_iterations: int = Field(4, ge=1, description="Fixed-point steps of the panorama ray lookup.")
     preview_fps: float = Field(10.0, gt=0, description="Frame rate of the MP4 previews.")
+    trajectorycrafter_checkout: Path | None = Field(None, description="TrajectoryCrafter code checkout.")
+    trajectorycrafter_base_model: Path | None = Field(None, description="Local CogVideoX-Fun-V1.1-5b-InP folder.")
+    trajectorycrafter_transformer: Path | None = Field(None, description="Local TrajectoryCrafter transformer folder.")
+    diffusion_steps: int = Field(50, ge=1, description="TrajectoryCrafter: denoising steps (its default 50).")
+    guidance_scale: float = Field(6.0, ge=0, description="TrajectoryCrafter: classifier-free guidance (6.0).")
+    seed: int = Field(0, description="Seed of stochastic backends.")
 
     def backend_options(self) -> dict:
+        if self.backend == "trajectorycrafter":
+            return {"checkout": self.trajectorycrafter_checkout, "base_model": self.trajectorycrafter_base_model,
+                    "transformer": self.trajectorycrafter_transformer, "steps": self.diffusion_steps,
+                    "guidance": self.guidance_scale, "seed": self.seed, "num_reference": self.num_reference,
+                    "prompt": self.prompt or ""}
         common = {"radius_px": self.inpaint_radius_px, "temporal_weight": self.temporal_weight}
         return {**common, "iterations": self.panorama_iterations} if self.backend == "panorama" else common
 

@@ -102,7 +102,7 @@ def _peak_memory(art: SceneArtifact, store_root: Path, cfg: PanoramaConfig) -> d
     return {"peak_rss_gib": rss["after_kib"] / 2**20, "rss_before_build_gib": rss["before_kib"] / 2**20}
 
 
-def bench_panorama(scene: Path | None = None, repeats: int = 3) -> dict:
+def bench_panorama(scene: Path | None = None, repeats: int = 7) -> dict:
     cfg = PanoramaConfig()
     with tempfile.TemporaryDirectory(prefix="pastel-bench-panorama-") as tmp:
         tmp = Path(tmp)

@@ -17,6 +17,7 @@ class WarpedTrajectory(BaseModel):
     rgb: ArtifactRef = Field(description="npy uint8 [L, H, W, 3], 0 where invalid (the paper's -1: see `valid`).")
     valid: ArtifactRef = Field(description="npy bool [L, H, W], True where a point landed (~valid: invisible).")
     depth_m: ArtifactRef = Field(description="npy float32 [L, H, W], z in the novel camera, metres, 0 = invalid.")
+    video: ArtifactRef = Field(description="Lossless FFV1 (.mkv) of the warped video, invalid pixels black.")
     preview: ArtifactRef = Field(description="MP4 preview of the warped video, invalid pixels black.")
     invisible_fraction: tuple[float, ...] = Field(description="Fraction of invalid pixels per step.")
 
@@ -43,4 +44,5 @@ class ExpandArtifact(BaseModel):
     stats: ExpandStats
 
     def refs(self) -> list[ArtifactRef]:
-        return [self.static_cloud] + [r for t in self.trajectories for r in (t.rgb, t.valid, t.depth_m, t.preview)]
+        per_trajectory = [(t.rgb, t.valid, t.depth_m, t.video, t.preview) for t in self.trajectories]
+        return [self.static_cloud] + [r for refs in per_trajectory for r in refs]

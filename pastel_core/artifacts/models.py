@@ -23,6 +23,7 @@ class MediaType(enum.StrEnum):
     PLY = "ply"
     JSON = "json"
     MP4 = "mp4"
+    MKV = "mkv"
 
 
 class ArtifactRef(BaseModel):

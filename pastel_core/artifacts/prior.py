@@ -15,6 +15,7 @@ class RefinedTrajectory(BaseModel):
     model_config = _FROZEN
     index: int = Field(ge=0, description="Trajectory index m - 1, as in the trajectory artifact.")
     rgb: ArtifactRef = Field(description="npy uint8 [L, H, W, 3]: the refined video.")
+    video: ArtifactRef = Field(description="Lossless FFV1 (.mkv) of the refined video.")
     preview: ArtifactRef = Field(description="MP4 preview: warped (invalid black) beside refined.")
 
 
@@ -28,4 +29,4 @@ class PriorArtifact(BaseModel):
     seconds: float = Field(ge=0, description="Wall time of the stage.")
 
     def refs(self) -> list[ArtifactRef]:
-        return [r for t in self.trajectories for r in (t.rgb, t.preview)]
+        return [r for t in self.trajectories for r in (t.rgb, t.video, t.preview)]

@@ -15,7 +15,7 @@ from pastel_core.expand.points import Frames, auto_voxel_size, merge_static_clou
 from pastel_core.expand.warp import SplatPoints, splat_points
 from pastel_core.fileio.ply import write_ply
 from pastel_core.fileio.store import ArtifactStore
-from pastel_core.fileio.video import write_mp4
+from pastel_core.fileio.video import write_lossless_video, write_mp4
 
 
 class ExpandConfig(BaseModel):
@@ -81,6 +81,8 @@ def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, c
             rgb=store.put_array(rgb, "warped RGB uint8 [L, H, W, 3], 0 = invalid"),
             valid=store.put_array(valid, "warped validity bool [L, H, W]"),
             depth_m=store.put_array(depth, "warped z-depth float32 [L, H, W], metres, 0 = invalid"),
+            video=store.put_file(MediaType.MKV, lambda p, v=preview: write_lossless_video(p, v, cfg.preview_fps),
+                                 "warped video, lossless"),
             preview=store.put_file(MediaType.MP4, lambda p, v=preview: write_mp4(p, v, cfg.preview_fps),
                                    "warped video preview"),
             invisible_fraction=tuple(float(x) for x in 1.0 - valid.reshape(steps, -1).mean(1)),

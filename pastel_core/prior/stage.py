@@ -15,7 +15,7 @@ from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.expand.warp import paper_video
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.store import ArtifactStore
-from pastel_core.fileio.video import write_mp4
+from pastel_core.fileio.video import write_lossless_video, write_mp4
 from pastel_core.prior.base import PanoramaLookup, PriorInputs, ViewGeometry, make_prior
 
 
@@ -70,6 +70,8 @@ def refine_trajectories_stage(scene: SceneArtifact, panorama: PanoramaArtifact, 
         side_by_side = np.concatenate([np.where(valid[..., None], rgb, 0), refined_u8], axis=2).astype(np.uint8)
         out.append(RefinedTrajectory(
             index=record.index, rgb=store.put_array(refined_u8, f"refined video uint8 [L, H, W, 3] ({cfg.backend})"),
+            video=store.put_file(MediaType.MKV, lambda p, v=refined_u8: write_lossless_video(p, v, cfg.preview_fps),
+                                 "refined video, lossless"),
             preview=store.put_file(MediaType.MP4, lambda p, v=side_by_side: write_mp4(p, v, cfg.preview_fps),
                                    "warped | refined preview")))
     return PriorArtifact(backend=cfg.backend, trajectories=tuple(out), seconds=time.perf_counter() - start)

@@ -8,6 +8,7 @@ import pytest
 
 from pastel_core.expand.stage import ExpandConfig, expand_views_stage
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.fileio.video import read_video
 from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
 from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
@@ -55,3 +56,5 @@ def test_outputs_are_consistent_and_previews_play(expanded, tmp_path):
         cap = cv2.VideoCapture(str(store.path_of(warped.preview)))
         assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == steps
         cap.release()
+        lossless = read_video(store.path_of(warped.video), *rgb.shape[1:3])
+        np.testing.assert_array_equal(lossless, rgb)  # exact, invalid pixels black

@@ -4,7 +4,7 @@
     pastel run SCENE --out OUT                  run reconstruct_scene on one scene
     pastel inspect SCENE_OR_RUN [--json]        print a scene's or a run's validated manifest
     pastel demo                                 generate the demo scene and run it
-    pastel bench {synth,panorama,warp,prior} [--json]  benchmarks (JSON on stdout)
+    pastel bench {synth,panorama,warp,prior,raster} [--json]  benchmarks (JSON on stdout)
 
 Prefect is configured (offline, quiet, embedded server, state under the work
 folder) before it is imported. Errors print one line and exit non-zero.
@@ -52,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_work(p)
 
     p = sub.add_parser("bench", help="benchmarks; print JSON")
-    p.add_argument("name", choices=["synth", "panorama", "warp", "prior"])
+    p.add_argument("name", choices=["synth", "panorama", "warp", "prior", "raster"])
     p.add_argument("--json", action="store_true", help="print JSON (always on; kept for symmetry)")
     p.add_argument("--presets", nargs="+", default=["tiny", "demo", "bench"], help="synth: presets to time")
     p.add_argument("--scene", type=Path, default=None, help="the scene to run on (default: generated)")
@@ -118,6 +118,11 @@ def _dispatch(args: argparse.Namespace) -> int:
             from bench.panorama import bench_panorama
 
             print(json.dumps(bench_panorama(args.scene), indent=2))
+            return 0
+        if args.name == "raster":
+            from bench.raster import bench_raster
+
+            print(json.dumps(bench_raster(), indent=2))
             return 0
         if args.name == "prior":
             from bench.prior import bench_prior

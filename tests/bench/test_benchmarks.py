@@ -3,6 +3,7 @@ runs are ``pastel bench ...``)."""
 
 from bench.panorama import bench_panorama
 from bench.prior import bench_prior
+from bench.raster import bench_raster
 from bench.synth import bench_synth
 from bench.warp import bench_warp
 
@@ -37,3 +38,9 @@ def test_bench_prior_on_the_tiny_scene(tiny_scene):
         assert 0 < row[name]["psnr_invisible"] < 60
     mean = out["mean_psnr_invisible"]
     assert out["panorama_beats_inpaint"] == (mean["panorama"] > mean["inpaint"])
+
+
+def test_bench_raster_on_a_small_case():
+    out = bench_raster(cases=[(32, 24, 200)], repeats=1, peak_memory=False)
+    (row,) = out["rows"]
+    assert row["tiles_seconds"] > 0 and row["evals"] > 0 and row["speedup_vs_dense"] > 0

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pastel_core.expand.points import auto_voxel_size, merge_static_cloud, moving_points
-from pastel_core.expand.stage import ExpandConfig, load_frames
-from pastel_core.expand.warp import SplatPoints, paper_video, splat_points
+from pastel_core.expand.points import moving_points
+from pastel_core.expand.stage import ExpandConfig, load_frames, splat_view, static_cloud
+from pastel_core.expand.warp import SplatPoints, paper_video
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
 from pastel_core.prior.base import PriorInputs, ViewGeometry, make_prior
@@ -41,20 +41,18 @@ def prior_psnr_beyond(scene: Path, store: ArtifactStore) -> dict:
     pano = build_panorama_stage(art, PanoramaConfig(), store)
     frames = load_frames(art, store)
     ecfg, pcfg = ExpandConfig(), PriorConfig()
-    static, _ = merge_static_cloud(frames, auto_voxel_size(frames, ecfg.voxel_pixels), ecfg.chunk_frames,
-                                   ecfg.outlier_neighbours, ecfg.outlier_std_ratio)
+    static, _ = static_cloud(frames, ecfg)
     beyond, train = art.splits["beyond"], art.splits["train"]
     gt = store.get_array(beyond.rgb).astype(np.float32) / 255.0
     unseen = store.get_array(beyond.unseen) if beyond.unseen is not None else np.zeros(gt.shape[:3], bool)
     cams, Ks = store.get_array(beyond.cam_from_world), store.get_array(beyond.intrinsics)
     train_index = {t: i for i, t in enumerate(train.time_ids)}
-    warped = np.zeros_like(gt)
+    warped = np.zeros(gt.shape, np.uint8)
     valid = np.zeros(gt.shape[:3], bool)
     for i, t in enumerate(beyond.time_ids):
         pts = SplatPoints.concat([static, moving_points(frames, train_index[t])])
-        view = splat_points(pts, torch.from_numpy(cams[i]), torch.from_numpy(Ks[i]), beyond.width, beyond.height,
-                            coverage=ecfg.footprint_coverage, max_radius_px=ecfg.max_footprint_px)
-        warped[i], valid[i] = view.rgb.numpy() / 255.0, view.valid.numpy()
+        view = splat_view(pts, torch.from_numpy(cams[i]), torch.from_numpy(Ks[i]), beyond.width, beyond.height, ecfg)
+        warped[i], valid[i] = view.rgb.numpy(), view.valid.numpy()
     lookup = panorama_lookup(pano, store)
     reference = np.asarray(store.get_array(train.rgb)[: pcfg.num_reference], np.float32) / 255.0
     result = {"scene": scene.name, "frames": len(gt), "invisible_fraction": float((~valid).mean()),
@@ -64,7 +62,7 @@ def prior_psnr_beyond(scene: Path, store: ArtifactStore) -> dict:
         refined = np.zeros_like(gt)
         for cam_id in sorted(set(beyond.camera_ids)):
             sel = [i for i, c in enumerate(beyond.camera_ids) if c == cam_id]  # one static camera: a video
-            inputs = PriorInputs(paper_video((warped[sel] * 255).round().astype(np.uint8), valid[sel]), valid[sel],
+            inputs = PriorInputs(paper_video(warped[sel], valid[sel]), valid[sel],
                                  reference, None, ViewGeometry(cams[sel], Ks[sel], lookup))
             refined[sel] = prior.refine(inputs)
         result[name] = {"psnr_invisible": _psnr(refined[~valid], gt[~valid]),

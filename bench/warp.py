@@ -15,9 +15,9 @@ from pathlib import Path
 import torch
 
 from bench.scenes import bench_scene
-from pastel_core.expand.points import auto_voxel_size, merge_static_cloud, moving_points
-from pastel_core.expand.stage import ExpandConfig, load_frames
-from pastel_core.expand.warp import SplatPoints, splat_points
+from pastel_core.expand.points import moving_points
+from pastel_core.expand.stage import ExpandConfig, load_frames, splat_view, static_cloud
+from pastel_core.expand.warp import SplatPoints
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
 from pastel_core.scenes.ingest import IngestConfig, ingest_scene
@@ -55,9 +55,7 @@ def bench_warp(scene: Path | None = None, max_trajectories: int | None = None) -
         plan = plan_trajectories_stage(art, pano, TrajectoryConfig(compare_baselines=False), store)
         frames = load_frames(art, store)
         start = time.perf_counter()
-        voxel = auto_voxel_size(frames, cfg.voxel_pixels)
-        static, stats = merge_static_cloud(frames, voxel, cfg.chunk_frames, cfg.outlier_neighbours,
-                                           cfg.outlier_std_ratio)
+        static, stats = static_cloud(frames, cfg)
         merge_seconds = time.perf_counter() - start
         splat_s = kernel_s = 0.0
         points = views = 0
@@ -67,8 +65,7 @@ def bench_warp(scene: Path | None = None, max_trajectories: int | None = None) -
             for step, t in enumerate(record.source_frames):
                 pts = SplatPoints.concat([static, moving_points(frames, t)])
                 t0 = time.perf_counter()
-                splat_points(pts, poses[step], Ks[step], record.width_px, record.height_px,
-                             coverage=cfg.footprint_coverage, max_radius_px=cfg.max_footprint_px)
+                splat_view(pts, poses[step], Ks[step], record.width_px, record.height_px, cfg)
                 splat_s += time.perf_counter() - t0
                 kernel_s += _kernels(pts, poses[step], Ks[step], record.width_px, record.height_px)
                 points += len(pts.points_in_world)
@@ -78,7 +75,7 @@ def bench_warp(scene: Path | None = None, max_trajectories: int | None = None) -
     return {
         "benchmark": "warp", "views": views, "image_wh": size, "points_splatted": points,
         "static_cloud_points": stats.num_after_outliers, "static_pixels": stats.num_static_points,
-        "voxel_size_m": voxel, "merge_seconds": merge_seconds,
+        "voxel_size_m": stats.voxel_size_m, "merge_seconds": merge_seconds,
         "splat_seconds": splat_s, "kernel_seconds": kernel_s, "ratio": ratio,
         "points_per_second": points / splat_s, "targets": TARGETS, "meets": {"ratio": ratio <= TARGETS["ratio_max"]},
         "machine": {"torch_threads": torch.get_num_threads()},

@@ -6,13 +6,14 @@ import time
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
+from torch import Tensor
 
 from pastel_core.artifacts.expand import ExpandArtifact, ExpandStats, WarpedTrajectory
 from pastel_core.artifacts.models import MediaType, SceneArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.errors import StageError
-from pastel_core.expand.points import Frames, auto_voxel_size, merge_static_cloud, moving_points
-from pastel_core.expand.warp import SplatPoints, splat_points
+from pastel_core.expand.points import Frames, StaticCloudStats, auto_voxel_size, merge_static_cloud, moving_points
+from pastel_core.expand.warp import SplatPoints, WarpedView, splat_points
 from pastel_core.fileio.ply import write_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_lossless_video, write_mp4
@@ -46,17 +47,28 @@ def load_frames(scene: SceneArtifact, store: ArtifactStore) -> Frames:
     )
 
 
+def static_cloud(frames: Frames, cfg: ExpandConfig) -> tuple[SplatPoints, StaticCloudStats]:
+    """The merged static cloud with the configured (or automatic) voxel."""
+    voxel = cfg.voxel_size_m or auto_voxel_size(frames, cfg.voxel_pixels)
+    return merge_static_cloud(frames, voxel, cfg.chunk_frames, cfg.outlier_neighbours, cfg.outlier_std_ratio)
+
+
+def splat_view(points: SplatPoints, cam_from_world: Tensor, K: Tensor, width: int, height: int,
+               cfg: ExpandConfig) -> WarpedView:
+    """One warped view with the configured footprints."""
+    return splat_points(points, cam_from_world, K, width, height, coverage=cfg.footprint_coverage,
+                        max_radius_px=cfg.max_footprint_px)
+
+
 def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, cfg: ExpandConfig,
                        store: ArtifactStore) -> ExpandArtifact:
     start = time.perf_counter()
     frames = load_frames(scene, store)
-    voxel = cfg.voxel_size_m or auto_voxel_size(frames, cfg.voxel_pixels)
-    static, cloud_stats = merge_static_cloud(frames, voxel, cfg.chunk_frames, cfg.outlier_neighbours,
-                                             cfg.outlier_std_ratio)
+    static, cloud_stats = static_cloud(frames, cfg)
     cloud_ref = store.put_file(MediaType.PLY, lambda p: write_ply(p, static.points_in_world.numpy().astype(np.float64),
                                                                   static.rgb.numpy().astype(np.float64) / 255),
                                "merged static cloud, world metres")
-    moving_cache: dict[int, SplatPoints] = {}
+    moving_t, moving = None, None  # steps visit source frames in order: keep the last one
     splatted = 0
     records = []
     for record in trajectories.trajectories:
@@ -68,11 +80,10 @@ def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, c
         valid = np.zeros(shape, bool)
         depth = np.zeros(shape, np.float32)
         for step, t in enumerate(record.source_frames):
-            if t not in moving_cache:
-                moving_cache = {t: moving_points(frames, t)}  # steps visit frames in order: keep one
-            points = SplatPoints.concat([static, moving_cache[t]])
-            view = splat_points(points, poses[step], Ks[step], record.width_px, record.height_px,
-                                coverage=cfg.footprint_coverage, max_radius_px=cfg.max_footprint_px)
+            if t != moving_t:
+                moving_t, moving = t, moving_points(frames, t)
+            points = SplatPoints.concat([static, moving])
+            view = splat_view(points, poses[step], Ks[step], record.width_px, record.height_px, cfg)
             rgb[step], valid[step], depth[step] = view.rgb.numpy(), view.valid.numpy(), view.depth_m.numpy()
             splatted += len(points.points_in_world)
         preview = np.where(valid[..., None], rgb, 0).astype(np.uint8)
@@ -88,6 +99,6 @@ def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, c
             invisible_fraction=tuple(float(x) for x in 1.0 - valid.reshape(steps, -1).mean(1)),
         ))
     stats = ExpandStats(num_static_points=cloud_stats.num_static_points, num_after_voxels=cloud_stats.num_after_voxels,
-                        num_static_cloud=cloud_stats.num_after_outliers, voxel_size_m=voxel,
+                        num_static_cloud=cloud_stats.num_after_outliers, voxel_size_m=cloud_stats.voxel_size_m,
                         points_splatted=splatted, seconds=time.perf_counter() - start)
     return ExpandArtifact(static_cloud=cloud_ref, trajectories=tuple(records), stats=stats)

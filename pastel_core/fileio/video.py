@@ -12,13 +12,13 @@ from pastel_core.errors import ArtifactError
 
 def write_mp4(path: Path, frames_rgb: np.ndarray, fps: float = 10.0) -> None:
     """Write ``[L, H, W, 3]`` uint8 RGB frames; odd sizes are padded by one black pixel."""
-    _write(path, frames_rgb, fps, "mp4v", pad_even=True)  # MPEG-4 needs even sizes
+    _write(path, frames_rgb, fps, "mp4v")
 
 
 def write_lossless_video(path: Path, frames_rgb: np.ndarray, fps: float = 10.0) -> None:
     """Write ``[L, H, W, 3]`` uint8 RGB frames as FFV1 in Matroska (``.mkv``), bit-exact; odd sizes
     are padded by one black pixel (the encoder drops an odd last row or column)."""
-    _write(path, frames_rgb, fps, "FFV1", pad_even=True)
+    _write(path, frames_rgb, fps, "FFV1")
 
 
 def read_video(path: Path, height: int | None = None, width: int | None = None) -> np.ndarray:
@@ -40,12 +40,13 @@ def read_video(path: Path, height: int | None = None, width: int | None = None) 
     return np.stack(frames)[:, :height, :width]
 
 
-def _write(path: Path, frames_rgb: np.ndarray, fps: float, fourcc: str, pad_even: bool = True) -> None:
+def _write(path: Path, frames_rgb: np.ndarray, fps: float, fourcc: str) -> None:
+    """Write frames, padded to even sizes (MPEG-4 needs them; FFV1 drops an odd last row or column)."""
     frames_rgb = np.asarray(frames_rgb)
     if frames_rgb.ndim != 4 or frames_rgb.shape[-1] != 3 or frames_rgb.dtype != np.uint8:
         raise ArtifactError(path, f"expected uint8 frames [L, H, W, 3], got {frames_rgb.dtype} {frames_rgb.shape}")
     _, height, width, _ = frames_rgb.shape
-    out_w, out_h = (width + width % 2, height + height % 2) if pad_even else (width, height)
+    out_w, out_h = width + width % 2, height + height % 2
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (out_w, out_h))
     if not writer.isOpened():
         raise ArtifactError(path, f"OpenCV cannot open a {fourcc} writer here")

@@ -114,12 +114,12 @@ def spherical_centre(
     """P^c (mean of each frame's far ``1 - near_fraction`` points), the median
     distance to it over a regular pixel subsample, and the number of valid points."""
     num_frames, height, width = inputs.depth_m.shape
-    pix = _homogeneous_pixels(height, width)  # [N, 3] float64
     u_pix, v_pix = np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64)
     inv_K = torch.linalg.inv(inputs.intrinsics)
     world_from_cam_rot = inputs.cam_from_world[:, :3, :3].transpose(1, 2)
     centres = camera_centers(inputs.cam_from_world)
     sub = (torch.arange(0, height, median_stride)[:, None] * width + torch.arange(0, width, median_stride)).reshape(-1)
+    pix_sub, sub_np = _homogeneous_pixels(height, width)[sub], sub.numpy()  # [S, 3] float64, the median's pixels
     total = torch.zeros(3, dtype=torch.float64)
     count = num_valid = 0
     samples = []
@@ -132,8 +132,8 @@ def spherical_centre(
         sums = n_keep[:, None] * centres[sl] + (world_from_cam_rot[sl] @ (inv_K[sl] @ weighted[..., None]))[..., 0]
         total += sums.sum(0)
         count += int(n_keep.sum())
-        zs = torch.from_numpy(depth[:, sub.numpy()]).to(torch.float64)  # [F, S]
-        rays = pix[sub] @ inv_K[sl].transpose(1, 2)  # [F, S, 3], z = 1
+        zs = torch.from_numpy(depth[:, sub_np]).to(torch.float64)  # [F, S]
+        rays = pix_sub @ inv_K[sl].transpose(1, 2)  # [F, S, 3], z = 1
         pts = centres[sl, None] + (zs[..., None] * rays) @ world_from_cam_rot[sl].transpose(1, 2)
         samples.append(pts[zs > 0])
     if count == 0:

@@ -160,5 +160,5 @@ class TrajectoryCrafterPrior:
             height=self.sample_hw[0], width=self.sample_hw[1], video=as_tensor(contract["video"]),
             mask_video=as_tensor(contract["mask_video"]), reference=as_tensor(contract["reference"]),
             guidance_scale=self.guidance, num_inference_steps=self.steps, generator=generator)
-        return from_contract(np.asarray(out.videos.float().cpu() if hasattr(out.videos, "cpu") else out.videos,
-                                        dtype=np.float32), layout)
+        videos = out.videos.float().cpu().numpy() if torch.is_tensor(out.videos) else np.asarray(out.videos)
+        return from_contract(videos.astype(np.float32), layout)

@@ -19,7 +19,8 @@ import torch
 
 from pastel_core.gaussians.rasterize.project import covariance, project_gaussians
 from pastel_core.gaussians.rasterize.reference import composite_dense
-from pastel_core.gaussians.rasterize.tiles import _tile_lists, composite_tiles
+from pastel_core.gaussians.rasterize.composite import composite_tiles
+from pastel_core.gaussians.rasterize.tiles import bin_tiles
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import look_at
 
@@ -47,12 +48,12 @@ def _step(compositor, num: int, width: int, height: int):
     out = compositor(proj, opac, params[4], width, height)
     (out.rgb.sum() + out.depth.sum() + out.alpha.sum()).backward()
     seconds = time.perf_counter() - start
-    pairs = len(_tile_lists(proj, 0, width, height, 8)[0])
+    pairs = len(bin_tiles(proj, width, height, 8).gaussian)
     return seconds, pairs * 64
 
 
 def _peak_mb(width: int, height: int, num: int) -> float:
-    code = ("from bench.raster import _step\nfrom pastel_core.gaussians.rasterize.tiles import composite_tiles\n"
+    code = ("from bench.raster import _step\nfrom pastel_core.gaussians.rasterize.composite import composite_tiles\n"
             f"_step(composite_tiles, {num}, {width}, {height})\n"
             "print(next(l for l in open('/proc/self/status') if l.startswith('VmHWM')).split()[1])\n"
             "import torch\n")

@@ -1,118 +1,124 @@
-"""Tiled compositing in plain PyTorch (CPU or CUDA), the same result as
-``reference.composite_dense`` at a fraction of the work.
+"""Binning Gaussians into pixel tiles, and the work plan of the tiled compositor.
 
 1. Binning: each visible Gaussian's per-axis box (``Projected.radii``; outside
    it alpha < 1/255, since the quadratic form is at least ``dx^2 / (2 Sxx)``)
    covers a range of ``tile x tile`` pixel tiles. (tile, depth rank) pairs
-   are sorted once, giving each tile its Gaussians front to back.
-2. Buckets: tiles with lists of similar length (next power of two) are
-   processed together as ``[B, P, L]`` blocks, padded with empty Gaussians.
-3. Chunks: each bucket walks its lists in chunks of ``chunk`` Gaussians,
-   carrying each pixel's transmittance and whether it has stopped (gsplat's
-   exclusive stop before ``T (1 - alpha) <= 1e-4``), and ends early once
-   every pixel of the bucket has stopped.
-
-Gradients come from autograd here; an analytic backward that keeps memory
-small is the next step (issue 5).
+   are sorted once per camera, giving each tile its Gaussians front to back
+   (camera z of the centres, global per Gaussian, as gsplat sorts). Tiles of
+   all cameras share one index: ``cam * tiles_per_image + tile``.
+2. Plan: tiles sorted by list length are processed together as ``[B, P, L]``
+   blocks of at most ``budget`` pixel-Gaussian elements per chunk (so that a
+   chunk stays in cache); each chunk runs only over the tiles whose lists
+   reach it, and lists are padded with an empty Gaussian (``num_pairs``).
 """
 
+from dataclasses import dataclass
+
 import torch
+from jaxtyping import Int
 from torch import Tensor
 
-from pastel_core.gaussians.rasterize.project import ALPHA_MIN, Projected
-from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, T_STOP, Rendered
+from pastel_core.gaussians.rasterize.project import Projected
 
 
-def _tile_lists(proj: Projected, cam: int, width: int, height: int, tile: int):
-    """Sorted Gaussian ids per tile: (ids [K], tile of each pair [K]) for camera ``cam``."""
-    visible = torch.nonzero(proj.visible[cam])[:, 0]
-    order = torch.argsort(proj.depths[cam, visible].detach(), stable=True)
-    ids = visible[order]  # front to back
-    mean = proj.means2d[cam, ids].detach()
-    radius = proj.radii[cam, ids].to(mean.dtype)
+@dataclass(frozen=True)
+class TileBins:
+    gaussian: Int[Tensor, " K"]  # Gaussian id of each (tile, Gaussian) pair, front to back within a tile
+    camera: Int[Tensor, " K"]
+    tile: Int[Tensor, " K"]  # global tile index of each pair, non-decreasing
+    origin: Int[Tensor, "K 2"]  # pixel (x, y) of the tile's top-left pixel
+    tile_size: int
+    tiles_x: int
+    tiles_y: int
+    num_cams: int
+
+    @property
+    def num_tiles(self) -> int:
+        return self.num_cams * self.tiles_x * self.tiles_y
+
+
+@dataclass(frozen=True)
+class Block:
+    """Tiles composited together, longest list first: ``pairs[b, l]`` indexes TileBins pairs
+    (``num_pairs`` = padding); chunk ``i`` covers the first ``rows[i]`` tiles, those whose lists reach it."""
+
+    tiles: Int[Tensor, " B"]
+    pairs: Int[Tensor, "B L"]
+    rows: list[int]
+    valid_pixels: Tensor  # [B, P] bool: inside the image (tiles may overhang the border)
+    opaque: Tensor  # [B, L] bool: opacity near 0.999, where alpha may be clamped
+
+
+def bin_tiles(proj: Projected, width: int, height: int, tile: int = 8) -> TileBins:
     tiles_x, tiles_y = (width + tile - 1) // tile, (height + tile - 1) // tile
-    lo = torch.ceil(mean - radius).clamp_min(0)
-    hi = torch.floor(mean + radius)
-    hi = torch.stack([hi[:, 0].clamp(max=width - 1), hi[:, 1].clamp(max=height - 1)], -1)
-    t0 = torch.div(lo, tile, rounding_mode="floor").long()
-    t1 = torch.div(hi, tile, rounding_mode="floor").long()
-    nx, ny = (t1[:, 0] - t0[:, 0] + 1).clamp_min(0), (t1[:, 1] - t0[:, 1] + 1).clamp_min(0)
-    count = nx * ny
-    rank = torch.repeat_interleave(torch.arange(len(ids)), count)
-    offset = torch.arange(int(count.sum())) - torch.repeat_interleave(torch.cumsum(count, 0) - count, count)
-    tx = t0[rank, 0] + offset % nx[rank]
-    ty = t0[rank, 1] + torch.div(offset, nx[rank], rounding_mode="floor")
-    tile_id = ty * tiles_x + tx
-    key = tile_id * max(1, len(ids)) + rank  # by tile, then front to back
-    sort = torch.argsort(key)
-    return ids[rank[sort]], tile_id[sort], tiles_x, tiles_y
+    per_image = tiles_x * tiles_y
+    parts = []
+    for cam in range(proj.means2d.shape[0]):
+        visible = torch.nonzero(proj.visible[cam])[:, 0]
+        order = torch.argsort(proj.depths[cam, visible].detach(), stable=True)
+        ids = visible[order]  # front to back
+        mean = proj.means2d[cam, ids].detach()
+        radius = proj.radii[cam, ids].to(mean.dtype)
+        # Pixel (i, j) sits at (j, i): the box covers pixels ceil(mean - r) .. floor(mean + r).
+        lo = torch.ceil(mean - radius).clamp_min(0)
+        hi = torch.floor(mean + radius)
+        hi = torch.stack([hi[:, 0].clamp(max=width - 1), hi[:, 1].clamp(max=height - 1)], -1)
+        t0 = torch.div(lo, tile, rounding_mode="floor").long()
+        t1 = torch.div(hi, tile, rounding_mode="floor").long()
+        nx, ny = (t1[:, 0] - t0[:, 0] + 1).clamp_min(0), (t1[:, 1] - t0[:, 1] + 1).clamp_min(0)
+        count = nx * ny
+        rank = torch.repeat_interleave(torch.arange(len(ids)), count)
+        offset = torch.arange(int(count.sum())) - torch.repeat_interleave(torch.cumsum(count, 0) - count, count)
+        tx = t0[rank, 0] + offset % nx[rank]
+        ty = t0[rank, 1] + torch.div(offset, nx[rank], rounding_mode="floor")
+        tile_id = ty * tiles_x + tx
+        sort = torch.argsort(tile_id * max(1, len(ids)) + rank)  # by tile, then front to back
+        rank, tile_id = rank[sort], tile_id[sort]
+        origin = torch.stack([tile_id % tiles_x, torch.div(tile_id, tiles_x, rounding_mode="floor")], -1) * tile
+        parts.append((ids[rank], torch.full_like(rank, cam), tile_id + cam * per_image, origin))
+    gaussian, camera, tile_of, origin = (torch.cat(p) for p in zip(*parts, strict=True))
+    return TileBins(gaussian, camera, tile_of, origin, tile, tiles_x, tiles_y, proj.means2d.shape[0])
 
 
-def _untile(x: Tensor, tiles_y: int, tiles_x: int, tile: int, height: int, width: int) -> Tensor:
-    """[tiles, P, ...] in row-major tile order -> [H, W, ...]."""
-    x = x.reshape(tiles_y, tiles_x, tile, tile, *x.shape[2:]).transpose(1, 2)
-    return x.reshape(tiles_y * tile, tiles_x * tile, *x.shape[4:])[:height, :width]
-
-
-def composite_tiles(proj: Projected, opacities: Tensor, colors: Tensor, width: int, height: int,
-                    background: Tensor | None = None, tile: int = 8, chunk: int = 64) -> Rendered:
-    dtype = proj.means2d.dtype
-    num_cams = proj.means2d.shape[0]
+def tile_pixels(tile: int) -> Int[Tensor, "P 2"]:
+    """(x, y) offsets of a tile's pixels, row-major."""
     dy, dx = torch.meshgrid(torch.arange(tile), torch.arange(tile), indexing="ij")
-    local = torch.stack([dx.reshape(-1), dy.reshape(-1)], -1)  # [P, 2] pixel offsets in a tile
-    rgbs, depths, alphas = [], [], []
-    for cam in range(num_cams):
-        ids, tile_of, tiles_x, tiles_y = _tile_lists(proj, cam, width, height, tile)
-        num_tiles = tiles_x * tiles_y
-        length = torch.bincount(tile_of, minlength=num_tiles)
-        start = torch.cumsum(length, 0) - length
-        img_c = torch.zeros(num_tiles, tile * tile, 3, dtype=dtype)
-        img_d = torch.zeros(num_tiles, tile * tile, dtype=dtype)
-        img_t = torch.ones(num_tiles, tile * tile, dtype=dtype)
-        busy = torch.nonzero(length)[:, 0]
-        bucket = torch.ceil(torch.log2(length[busy].to(torch.float64))).long()
-        for b in torch.unique(bucket).tolist():
-            tiles = busy[bucket == b]
-            size = int(length[tiles].max())
-            slot = torch.arange(size)
-            pad = slot[None] >= length[tiles, None]  # [B, L]
-            gid = torch.where(pad, 0, ids[(start[tiles, None] + slot[None]).clamp(max=max(0, len(ids) - 1))])
-            origin = torch.stack([tiles % tiles_x, torch.div(tiles, tiles_x, rounding_mode="floor")], -1) * tile
-            pix = (origin[:, None, :] + local[None]).to(dtype)  # [B, P, 2]
-            trans = torch.ones(len(tiles), tile * tile, dtype=dtype)
-            alive = torch.ones(len(tiles), tile * tile, dtype=torch.bool)
-            acc_c = torch.zeros(len(tiles), tile * tile, 3, dtype=dtype)
-            acc_d = torch.zeros(len(tiles), tile * tile, dtype=dtype)
-            for l0 in range(0, size, chunk):
-                g, g_pad = gid[:, l0:l0 + chunk], pad[:, l0:l0 + chunk]
-                mean, conic = proj.means2d[cam, g], proj.conics[cam, g]  # [B, Lc, 2], [B, Lc, 3]
-                ddx = pix[:, :, None, 0] - mean[:, None, :, 0]  # [B, P, Lc]
-                ddy = pix[:, :, None, 1] - mean[:, None, :, 1]
-                sigma = (0.5 * (conic[:, None, :, 0] * ddx**2 + conic[:, None, :, 2] * ddy**2)
-                         + conic[:, None, :, 1] * ddx * ddy)
-                alpha = torch.clamp(opacities[g][:, None, :] * torch.exp(-sigma), max=ALPHA_MAX)
-                keep = (sigma >= 0) & (alpha >= ALPHA_MIN) & ~g_pad[:, None, :]
-                alpha = torch.where(keep, alpha, torch.zeros_like(alpha))
-                t_after = trans[..., None] * torch.cumprod(1.0 - alpha, dim=-1)
-                t_before = torch.cat([trans[..., None], t_after[..., :-1]], -1)
-                stops = t_after <= T_STOP
-                included = alive[..., None] & (torch.cumsum(stops.to(torch.int64), -1) == 0)
-                weight = alpha * t_before * included
-                acc_c = acc_c + weight @ colors[g]  # [B, P, Lc] @ [B, Lc, 3]
-                acc_d = acc_d + (weight * proj.depths[cam, g][:, None, :]).sum(-1)
-                trans = trans - weight.sum(-1)
-                alive = alive & ~(stops & alive[..., None]).any(-1)
-                if not bool(alive.any()):
-                    break
-            img_c = img_c.index_put((tiles,), acc_c)
-            img_d = img_d.index_put((tiles,), acc_d)
-            img_t = img_t.index_put((tiles,), trans)
-        grid = (tiles_y, tiles_x, tile, height, width)
-        colour, transmittance, depth_sum = _untile(img_c, *grid), _untile(img_t, *grid), _untile(img_d, *grid)
-        if background is not None:
-            colour = colour + transmittance[..., None] * background
-        alpha_out = 1.0 - transmittance
-        rgbs.append(colour)
-        depths.append(depth_sum / alpha_out.clamp_min(1e-10))
-        alphas.append(alpha_out)
-    return Rendered(torch.stack(rgbs), torch.stack(depths), torch.stack(alphas))
+    return torch.stack([dx.reshape(-1), dy.reshape(-1)], -1)
+
+
+def plan_blocks(bins: TileBins, width: int, height: int, opaque: Tensor, budget: int = 1 << 19,
+                chunk: int = 64) -> list[Block]:
+    """Busy tiles sorted by list length, longest first, in blocks of ``budget // (P chunk)`` tiles.
+
+    Within a block, chunk ``i`` runs only over the tiles whose lists are longer than ``i chunk``
+    (a prefix, thanks to the order), so padding is at most one partial chunk per tile. ``opaque``
+    flags the pairs whose alpha may reach the 0.999 clamp.
+    """
+    opaque = torch.cat([opaque, opaque.new_zeros(1)])
+    num_pairs = len(bins.gaussian)
+    length = torch.bincount(bins.tile, minlength=bins.num_tiles)
+    start = torch.cumsum(length, 0) - length
+    busy = torch.nonzero(length)[:, 0]
+    busy = busy[torch.argsort(length[busy], descending=True, stable=True)]
+    per_image = bins.tiles_x * bins.tiles_y
+    local = tile_pixels(bins.tile_size)
+    blocks = []
+    for tiles in torch.split(busy, max(1, budget // (bins.tile_size**2 * chunk))):
+        lengths = length[tiles]
+        size = int(lengths[0])
+        slot = torch.arange(size)
+        pairs = torch.where(slot[None] < lengths[:, None], start[tiles, None] + slot[None], num_pairs)
+        rows = [int((lengths > l0).sum()) for l0 in range(0, size, chunk)]
+        t = tiles % per_image
+        origin = torch.stack([t % bins.tiles_x, torch.div(t, bins.tiles_x, rounding_mode="floor")], -1)
+        pix = origin[:, None, :] * bins.tile_size + local[None]  # [B, P, 2]
+        valid = (pix[..., 0] < width) & (pix[..., 1] < height)
+        blocks.append(Block(tiles, pairs, rows, valid, opaque[pairs]))
+    return blocks
+
+
+def untile(x: Tensor, bins: TileBins, height: int, width: int) -> Tensor:
+    """[num_tiles, P, ...] in (camera, tile row, tile column) order -> [C, H, W, ...]."""
+    tile, tx, ty = bins.tile_size, bins.tiles_x, bins.tiles_y
+    x = x.reshape(bins.num_cams, ty, tx, tile, tile, *x.shape[2:]).transpose(2, 3)
+    return x.reshape(bins.num_cams, ty * tile, tx * tile, *x.shape[5:])[:, :height, :width]

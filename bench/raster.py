@@ -17,9 +17,9 @@ from pathlib import Path
 
 import torch
 
+from pastel_core.gaussians.rasterize.composite import composite_tiles
 from pastel_core.gaussians.rasterize.project import covariance, project_gaussians
 from pastel_core.gaussians.rasterize.reference import composite_dense
-from pastel_core.gaussians.rasterize.composite import composite_tiles
 from pastel_core.gaussians.rasterize.tiles import bin_tiles
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import look_at

@@ -5,9 +5,9 @@ image sizes that are not multiples of the tile, and small chunks."""
 import pytest
 import torch
 
+from pastel_core.gaussians.rasterize.composite import composite_tiles
 from pastel_core.gaussians.rasterize.project import covariance, project_gaussians
 from pastel_core.gaussians.rasterize.reference import composite_dense
-from pastel_core.gaussians.rasterize.composite import composite_tiles
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import look_at
 

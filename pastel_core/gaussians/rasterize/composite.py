@@ -38,7 +38,7 @@ from torch import Tensor
 
 from pastel_core.gaussians.rasterize.project import ALPHA_MIN, Projected
 from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, T_STOP, Rendered
-from pastel_core.gaussians.rasterize.tiles import Block, TileBins, bin_tiles, plan_blocks, tile_pixels, untile
+from pastel_core.gaussians.rasterize.tiles import Block, bin_tiles, plan_blocks, tile_pixels, untile
 
 EXP_FLOOR = -20.0
 LN2 = math.log(2.0)
@@ -152,7 +152,8 @@ class _Composite(torch.autograd.Function):
                 weighted = weight * g_dot_f
                 cum = torch.cumsum(weighted, 1)
                 total = cum[:, -1]
-                # S_k = sum_{j > k} w_j (g . f_j);  dL/dE_k = alpha_k dL/dalpha_k = w_k (g . f_k) - S_k alpha_k / (1 - alpha_k).
+                # S_k = sum_{j > k} w_j (g . f_j);
+                # dL/dE_k = alpha_k dL/dalpha_k = w_k (g . f_k) - S_k alpha_k / (1 - alpha_k).
                 # From a pixel's stop on, w = 0 and so S = 0: those pairs get no gradient without a mask.
                 later = (later_total[:rows] + total)[:, None] - cum
                 grad_e = torch.addcmul(weighted, later, ratio, value=-1.0)

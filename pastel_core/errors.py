@@ -44,3 +44,7 @@ class SceneError(PastelError):
 
 class StageError(PastelError):
     """A pipeline stage could not produce its output."""
+
+
+class BackendError(PastelError, RuntimeError):
+    """A compute backend that was asked for cannot run here (no CUDA, package missing)."""

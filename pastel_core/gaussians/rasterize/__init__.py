@@ -1,2 +1,11 @@
-"""Differentiable Gaussian rasterization (issue 5): the projection with gsplat
-1.5.3's math (``project``) and a dense reference renderer (``reference``)."""
+"""Differentiable Gaussian rasterization (issue 5).
+
+``render.rasterize`` is the entry point; ``project`` holds gsplat 1.5.3's
+projection, ``tiles`` the binning, ``composite`` the tiled compositor of the
+torch backend (analytic backward), ``reference`` the dense test reference,
+``sh`` the spherical harmonics and ``gsplat_backend`` the CUDA backend.
+"""
+
+from pastel_core.gaussians.rasterize.render import BACKENDS, Rasterized, rasterize, select_backend
+
+__all__ = ["BACKENDS", "Rasterized", "rasterize", "select_backend"]

@@ -47,9 +47,9 @@ PAD_LOG_ALPHA = -100.0
 ALPHA_CLAMPED = ALPHA_MAX - 1e-6
 
 
-def pixel_monomials(tile: int, dtype: torch.dtype) -> Tensor:
+def pixel_monomials(tile: int, like: Tensor) -> Tensor:
     """[P, 6]: (1, u, v, u^2, u v, v^2) of each pixel, with (u, v) relative to the tile's centre."""
-    uv = tile_pixels(tile).to(dtype) - (tile - 1) / 2
+    uv = tile_pixels(tile, like.device).to(like.dtype) - (tile - 1) / 2
     u, v = uv.unbind(-1)
     return torch.stack([torch.ones_like(u), u, v, u * u, u * v, v * v], -1)
 
@@ -101,14 +101,14 @@ class _Composite(torch.autograd.Function):
         dtype = q_pairs.dtype
         q_all = torch.cat([q_pairs, q_pairs.new_tensor([[PAD_LOG_ALPHA, 0, 0, 0, 0, 0]])]) / LN2
         f_all = _with_ones(feat_pairs)
-        monomials_t = pixel_monomials(tile, dtype).T.contiguous()  # [6, P]
+        monomials_t = pixel_monomials(tile, q_pairs).T.contiguous()  # [6, P]
         out = q_pairs.new_zeros(num_tiles, tile * tile, f_all.shape[1])
         saved = []
         for block in blocks:
             q = q_all[block.pairs]  # [B, L, 6]
             f_t = f_all[block.pairs].transpose(1, 2).contiguous()  # [B, F + 1, L]
             t_run = block.valid_pixels.to(dtype)  # 0 once a pixel has stopped (or lies outside the image)
-            acc = torch.zeros(len(block.tiles), f_t.shape[1], tile * tile, dtype=dtype)  # [B, F + 1, P]
+            acc = q.new_zeros(len(block.tiles), f_t.shape[1], tile * tile)  # [B, F + 1, P]
             chunks = []
             for index, rows in enumerate(block.rows):
                 l0 = index * chunk
@@ -132,17 +132,17 @@ class _Composite(torch.autograd.Function):
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_out: Tensor):
         (feat_pairs,) = ctx.saved_tensors
-        num_pairs, dtype = len(feat_pairs), feat_pairs.dtype
+        num_pairs = len(feat_pairs)
         f_all = _with_ones(feat_pairs)
-        monomials_t = pixel_monomials(ctx.tile, dtype).T.contiguous()  # [6, P]
+        monomials_t = pixel_monomials(ctx.tile, feat_pairs).T.contiguous()  # [6, P]
         grad_q = feat_pairs.new_zeros(num_pairs + 1, 6)
         grad_f = feat_pairs.new_zeros(num_pairs + 1, f_all.shape[1])
         for block, chunks in zip(ctx.blocks, ctx.saved, strict=True):
             g_t = grad_out[block.tiles].transpose(1, 2).contiguous()  # [B, F + 1, P]
             f = f_all[block.pairs]  # [B, L, F + 1]
-            gq_t = torch.zeros(len(block.tiles), 6, block.pairs.shape[1], dtype=dtype)
-            gf_t = torch.zeros(len(block.tiles), f.shape[-1], block.pairs.shape[1], dtype=dtype)
-            later_total = torch.zeros(len(block.tiles), g_t.shape[-1], dtype=dtype)  # sum w (g . f) of later chunks
+            gq_t = f.new_zeros(len(block.tiles), 6, block.pairs.shape[1])
+            gf_t = f.new_zeros(len(block.tiles), f.shape[-1], block.pairs.shape[1])
+            later_total = f.new_zeros(len(block.tiles), g_t.shape[-1])  # sum w (g . f) of later chunks
             for index in reversed(range(len(chunks))):
                 alpha, t_start = chunks[index]
                 rows, l0 = alpha.shape[0], index * ctx.chunk

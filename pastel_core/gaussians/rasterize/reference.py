@@ -31,7 +31,7 @@ class Rendered:
     alpha: Float[Tensor, "C H W"]
 
 
-def composite_dense(proj: Projected, opacities: Float[Tensor, " N"], colors: Float[Tensor, "N 3"], width: int,
+def composite_dense(proj: Projected, opacities: Float[Tensor, " N"], colors: Float[Tensor, "*C N 3"], width: int,
                     height: int, background: Float[Tensor, "3"] | None = None) -> Rendered:
     num_cams = proj.means2d.shape[0]
     dtype = proj.means2d.dtype
@@ -52,7 +52,7 @@ def composite_dense(proj: Projected, opacities: Float[Tensor, " N"], colors: Flo
         included = torch.cumsum((t_after <= T_STOP).to(torch.int64), dim=1) == 0  # before the first stop
         weight = alpha * t_before * included
         t_final = 1.0 - weight.sum(1)  # = the product of (1 - alpha) over the included Gaussians
-        colour = weight @ colors[idx]
+        colour = weight @ (colors[cam] if colors.dim() == 3 else colors)[idx]
         if background is not None:
             colour = colour + t_final[:, None] * background
         alpha_out = 1.0 - t_final

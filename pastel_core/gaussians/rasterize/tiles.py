@@ -52,7 +52,7 @@ class Block:
 def bin_tiles(proj: Projected, width: int, height: int, tile: int = 8) -> TileBins:
     tiles_x, tiles_y = (width + tile - 1) // tile, (height + tile - 1) // tile
     per_image = tiles_x * tiles_y
-    parts = []
+    parts, dev = [], proj.means2d.device
     for cam in range(proj.means2d.shape[0]):
         visible = torch.nonzero(proj.visible[cam])[:, 0]
         order = torch.argsort(proj.depths[cam, visible].detach(), stable=True)
@@ -67,8 +67,9 @@ def bin_tiles(proj: Projected, width: int, height: int, tile: int = 8) -> TileBi
         t1 = torch.div(hi, tile, rounding_mode="floor").long()
         nx, ny = (t1[:, 0] - t0[:, 0] + 1).clamp_min(0), (t1[:, 1] - t0[:, 1] + 1).clamp_min(0)
         count = nx * ny
-        rank = torch.repeat_interleave(torch.arange(len(ids)), count)
-        offset = torch.arange(int(count.sum())) - torch.repeat_interleave(torch.cumsum(count, 0) - count, count)
+        rank = torch.repeat_interleave(torch.arange(len(ids), device=dev), count)
+        first = torch.repeat_interleave(torch.cumsum(count, 0) - count, count)
+        offset = torch.arange(int(count.sum()), device=dev) - first
         tx = t0[rank, 0] + offset % nx[rank]
         ty = t0[rank, 1] + torch.div(offset, nx[rank], rounding_mode="floor")
         tile_id = ty * tiles_x + tx
@@ -80,9 +81,9 @@ def bin_tiles(proj: Projected, width: int, height: int, tile: int = 8) -> TileBi
     return TileBins(gaussian, camera, tile_of, origin, tile, tiles_x, tiles_y, proj.means2d.shape[0])
 
 
-def tile_pixels(tile: int) -> Int[Tensor, "P 2"]:
+def tile_pixels(tile: int, device: torch.device | str = "cpu") -> Int[Tensor, "P 2"]:
     """(x, y) offsets of a tile's pixels, row-major."""
-    dy, dx = torch.meshgrid(torch.arange(tile), torch.arange(tile), indexing="ij")
+    dy, dx = torch.meshgrid(torch.arange(tile, device=device), torch.arange(tile, device=device), indexing="ij")
     return torch.stack([dx.reshape(-1), dy.reshape(-1)], -1)
 
 
@@ -100,13 +101,15 @@ def plan_blocks(bins: TileBins, width: int, height: int, opaque: Tensor, budget:
     start = torch.cumsum(length, 0) - length
     busy = torch.nonzero(length)[:, 0]
     busy = busy[torch.argsort(length[busy], descending=True, stable=True)]
+    if len(busy) == 0:
+        return []
     per_image = bins.tiles_x * bins.tiles_y
-    local = tile_pixels(bins.tile_size)
+    local = tile_pixels(bins.tile_size, bins.tile.device)
     blocks = []
     for tiles in torch.split(busy, max(1, budget // (bins.tile_size**2 * chunk))):
         lengths = length[tiles]
         size = int(lengths[0])
-        slot = torch.arange(size)
+        slot = torch.arange(size, device=tiles.device)
         pairs = torch.where(slot[None] < lengths[:, None], start[tiles, None] + slot[None], num_pairs)
         rows = [int((lengths > l0).sum()) for l0 in range(0, size, chunk)]
         t = tiles % per_image

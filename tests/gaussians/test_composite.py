@@ -1,0 +1,126 @@
+"""The tiled compositor (torch backend) against the dense reference: images,
+depth, alpha and gradients, on random scenes with opaque layers (stops and
+the 0.999 clamp), several cameras, image sizes that are not multiples of the
+tile, and small chunks; float64 ``gradcheck`` of its analytic backward."""
+
+import pytest
+import torch
+
+from pastel_core.gaussians.rasterize import rasterize
+from pastel_core.gaussians.rasterize.composite import composite_tiles
+from pastel_core.gaussians.rasterize.project import covariance, project_gaussians
+from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, composite_dense
+from pastel_core.geometry.camera import intrinsics_matrix
+from pastel_core.geometry.se3 import look_at
+
+F64 = torch.float64
+BG = torch.tensor([0.1, 0.2, 0.3], dtype=F64)
+
+
+def _scene(n=120, seed=0, opacity_scale=4.0, wall=8, wall_scale=0.4):
+    """Random Gaussians (some with opacity above the 0.999 clamp) in front of ``wall`` large, nearly
+    opaque layers around the optical axis, behind which pixels stop (T would fall to 1e-4)."""
+    gen = torch.Generator().manual_seed(seed)
+    means = torch.randn(n, 3, generator=gen, dtype=F64) * torch.tensor([0.8, 0.6, 0.5], dtype=F64)
+    quats = torch.randn(n, 4, generator=gen, dtype=F64)
+    log_scales = torch.log(torch.full((n, 3), 0.08, dtype=F64)) + 0.5 * torch.randn(n, 3, generator=gen, dtype=F64)
+    logits = torch.randn(n, generator=gen, dtype=F64) * opacity_scale
+    wall_means = torch.randn(wall, 3, generator=gen, dtype=F64) * 0.1 + torch.tensor([0.0, 0.0, 0.3], dtype=F64)
+    wall_scales = torch.log(torch.full((wall, 3), wall_scale, dtype=F64)) + 0.1 * torch.randn(wall, 3, generator=gen,
+                                                                                            dtype=F64)
+    means, log_scales = torch.cat([means, wall_means]), torch.cat([log_scales, wall_scales])
+    quats = torch.cat([quats, torch.randn(wall, 4, generator=gen, dtype=F64)])
+    logits = torch.cat([logits, 4.0 + torch.rand(wall, generator=gen, dtype=F64)])
+    colours = torch.rand(n + wall, 3, generator=gen, dtype=F64)
+    return means, quats, log_scales, logits, colours
+
+
+def _stopped_pixels(out) -> int:
+    return int((1.0 - out.alpha.detach() < 2e-4).sum())
+
+
+def _cameras(dtype=F64):
+    eyes = torch.tensor([[0.0, 0.0, -4.0], [1.5, -0.5, -3.5]], dtype=dtype)
+    return look_at(eyes, torch.zeros(2, 3, dtype=dtype), torch.tensor([[0.0, -1.0, 0.0]] * 2, dtype=dtype))
+
+
+def _intrinsics(width, height, dtype=F64):
+    return intrinsics_matrix(30.0 * width / 29, 30.0 * width / 29, (width - 1) / 2, (height - 1) / 2).to(dtype)
+
+
+def _render(params, compositor, width=29, height=21, cams=None, **kw):
+    means, quats, log_scales, logits, colours = params
+    cams = _cameras(means.dtype) if cams is None else cams
+    opac = torch.sigmoid(logits)
+    K = _intrinsics(width, height, means.dtype).expand(len(cams), 3, 3)
+    proj = project_gaussians(means, covariance(quats, torch.exp(log_scales)), opac, cams, K, width, height)
+    return compositor(proj, opac, colours, width, height, BG.to(means.dtype), **kw)
+
+
+@pytest.mark.parametrize(("tile", "chunk", "budget"), [(8, 64, 1 << 19), (16, 5, 1 << 12), (4, 1, 64), (8, 3, 1)])
+def test_tiles_equal_the_dense_reference(tile, chunk, budget):
+    params = _scene()
+    dense = _render(params, composite_dense)
+    tiled = _render(params, composite_tiles, tile=tile, chunk=chunk, budget=budget)
+    assert _stopped_pixels(dense) > 20  # opaque enough for stops
+    assert float(torch.sigmoid(params[3]).max()) > ALPHA_MAX  # and for the clamp
+    for a, b in ((dense.rgb, tiled.rgb), (dense.depth, tiled.depth), (dense.alpha, tiled.alpha)):
+        torch.testing.assert_close(b, a, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("chunk", [7, 64])
+def test_analytic_gradients_equal_autograd_through_the_dense_reference(chunk):
+    params = [p.requires_grad_() for p in _scene(n=60, seed=1)]
+    cams = _cameras().requires_grad_()
+    grads = []
+    for compositor, kw in ((composite_dense, {}), (composite_tiles, {"chunk": chunk})):
+        for p in [*params, cams]:
+            p.grad = None
+        out = _render(params, compositor, cams=cams, **kw)
+        assert _stopped_pixels(out) > 20
+        (out.rgb.square().sum() + 0.1 * out.depth.sum() + out.alpha.sum()).backward()
+        grads.append([p.grad.clone() for p in [*params, cams]])
+    for a, b in zip(*grads, strict=True):
+        assert a.abs().sum() > 0
+        torch.testing.assert_close(b, a, rtol=1e-8, atol=1e-10)
+
+
+def test_gradcheck_of_the_analytic_backward_in_float64():
+    # Small enough for finite differences; opaque layers make stops happen.
+    params = [p.requires_grad_() for p in _scene(n=10, seed=3, opacity_scale=2.0, wall=6, wall_scale=0.8)]
+    cams = _cameras()[:1].clone().requires_grad_()
+
+    def render(means, quats, log_scales, logits, colours, cams):
+        out = _render((means, quats, log_scales, logits, colours), composite_tiles, 10, 7, cams=cams, chunk=4)
+        return out.rgb, out.depth, out.alpha
+
+    rgb, depth, alpha = render(*params, cams)
+    assert int((1.0 - alpha.detach() < 2e-4).sum()) >= 3 and float(alpha.detach().min()) < 0.9
+    assert torch.autograd.gradcheck(render, [*params, cams], eps=1e-6, atol=1e-5, rtol=1e-4)
+
+
+def test_float32_agrees_with_float64_and_per_camera_colours():
+    params = _scene(n=200, seed=2)
+    cams = _cameras()
+    colours = torch.rand(2, len(params[0]), 3, generator=torch.Generator().manual_seed(5), dtype=F64)
+
+    def run(dtype):
+        means, quats, log_scales, logits, _ = (p.to(dtype) for p in params)
+        K = _intrinsics(40, 30, dtype).expand(2, 3, 3)
+        return rasterize(means, quats, log_scales.exp(), torch.sigmoid(logits), colours.to(dtype), cams.to(dtype),
+                         K, 40, 30, background=BG.to(dtype), backend="torch")
+
+    hi, lo = run(F64), run(torch.float32)
+    torch.testing.assert_close(lo.rgb.double(), hi.rgb, atol=2e-5, rtol=0)
+    torch.testing.assert_close(lo.alpha.double(), hi.alpha, atol=2e-5, rtol=0)
+    dense = _render((*params[:4], colours), composite_dense, 40, 30, cams=cams)
+    torch.testing.assert_close(hi.rgb, dense.rgb, atol=1e-10, rtol=1e-10)
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_the_torch_backend_runs_on_cuda_and_matches_cpu():  # pragma: no cover - no GPU in CI
+    params = [p.float() for p in _scene(n=300, seed=4)]
+    cpu = _render(params, composite_tiles)
+    gpu = _render([p.cuda() for p in params], composite_tiles, cams=_cameras(torch.float32).cuda())
+    torch.testing.assert_close(gpu.rgb.cpu(), cpu.rgb.float(), atol=1e-5, rtol=1e-5)

@@ -43,4 +43,6 @@ def test_bench_prior_on_the_tiny_scene(tiny_scene):
 def test_bench_raster_on_a_small_case():
     out = bench_raster(cases=[(32, 24, 200)], repeats=1, peak_memory=False)
     (row,) = out["rows"]
-    assert row["tiles_seconds"] > 0 and row["evals"] > 0 and row["speedup_vs_dense"] > 0
+    assert row["torch_seconds"] > 0 and row["evals"] > 0 and row["speedup_vs_dense"] > 0
+    assert 0 < row["fraction_of_flop_bound"] < 1 and out["machine"]["sgemm_flop_per_second"] > 1e9
+    assert set(out["targets_met"]) == {"speedup_vs_dense"}  # only the targets whose case ran

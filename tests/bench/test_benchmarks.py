@@ -45,4 +45,4 @@ def test_bench_raster_on_a_small_case():
     (row,) = out["rows"]
     assert row["torch_seconds"] > 0 and row["evals"] > 0 and row["speedup_vs_dense"] > 0
     assert 0 < row["fraction_of_flop_bound"] < 1 and out["machine"]["sgemm_flop_per_second"] > 1e9
-    assert set(out["targets_met"]) == {"speedup_vs_dense"}  # only the targets whose case ran
+    assert out["targets_met"] == {}  # targets are judged on their own cases only

@@ -4,6 +4,7 @@
     pastel run SCENE --out OUT                  run reconstruct_scene on one scene
     pastel inspect SCENE_OR_RUN [--json]        print a scene's or a run's validated manifest
     pastel demo                                 generate the demo scene and run it
+    pastel eval PRED_DIR SCENE --protocol dycheck [--json]   score a folder of predictions
     pastel bench {synth,panorama,warp,prior,raster} [--json]  benchmarks (JSON on stdout)
 
 Prefect is configured (offline, quiet, embedded server, state under the work
@@ -51,6 +52,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="run folder; default WORK/runs/<scene>")
     _add_work(p)
 
+    p = sub.add_parser("eval", help="score a folder of predicted images (sorted names) against a scene's views")
+    p.add_argument("pred_dir", type=Path)
+    p.add_argument("scene", type=Path)
+    p.add_argument("--protocol", default="dycheck", choices=["dycheck", "som", "cognvs"])
+    p.add_argument("--split", default="val", help="split the predictions are for (default val)")
+    p.add_argument("--factor", type=int, default=None, help="image factor (default: the protocol's, else 2)")
+    p.add_argument("--lpips-alexnet", type=Path, default=None, help="torchvision alexnet-owt-7be5be79.pth")
+    p.add_argument("--lpips-linear", type=Path, default=None, help="LPIPS v0.1 alex.pth")
+    p.add_argument("--json", action="store_true", help="print JSON (per-frame and mean); default: the table")
+    _add_work(p)
+
     p = sub.add_parser("bench", help="benchmarks; print JSON")
     p.add_argument("name", choices=["synth", "panorama", "warp", "prior", "raster"])
     p.add_argument("--json", action="store_true", help="print JSON (always on; kept for symmetry)")
@@ -76,6 +88,9 @@ def _run_flow(scene: Path, out: Path, args: argparse.Namespace, params_file: Pat
     report = reconstruct_scene(scene=scene.resolve(), out=out.resolve(), store=store, params=params)
     for stage in report.stages:
         print(f"  {stage.name:<12} {stage.status.value:<10} {stage.seconds:8.2f} s")
+    metrics = out.resolve() / "metrics.md"
+    if metrics.exists():
+        print("\n" + metrics.read_text())
     print(f"report: {out.resolve() / 'report.json'}")
     return 0
 
@@ -89,6 +104,24 @@ def _inspect(args: argparse.Namespace) -> int:
     else:
         for key, value in payload.items():
             print(f"{key}: {json.dumps(value) if not isinstance(value, str) else value}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from pastel_core.evaluate.folder import evaluate_folder
+    from pastel_core.evaluate.protocols import get_protocol
+    from pastel_core.evaluate.stage import EvaluateConfig
+    from pastel_core.fileio.store import ArtifactStore, StoreSpec
+    from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+    from pastel_core.scenes.source import describe_scene
+
+    work = work_dir_from_env(args.work)
+    store = ArtifactStore(StoreSpec(root=(args.store or work / "store").resolve()))
+    factor = args.factor or get_protocol(args.protocol).factor or 2
+    scene = ingest_scene(describe_scene(args.scene), IngestConfig(factor=factor, require_depth=False), store)
+    cfg = EvaluateConfig(protocol=args.protocol, lpips_alexnet=args.lpips_alexnet, lpips_linear=args.lpips_linear)
+    result = evaluate_folder(args.pred_dir, scene, args.split, cfg, store)
+    print(json.dumps(result, indent=2) if args.json else result["table_markdown"])
     return 0
 
 
@@ -113,6 +146,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             print(f"generated scene: {scene}")
         out = args.out or work / "runs" / scene.name
         return _run_flow(scene, out, args)
+    if args.command == "eval":
+        return _eval(args)
     if args.command == "bench":
         if args.name == "panorama":
             from bench.panorama import bench_panorama

@@ -12,6 +12,7 @@ from prefect import Task, get_run_logger
 from pydantic import BaseModel
 
 import pastel_core
+from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
 from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
@@ -73,6 +74,16 @@ class StageRunner:
         """The stage's PNG figures, copied into ``OUT/figures/<stage>-<name>.png``."""
         for name, ref in (getattr(manifest, "figures", None) or {}).items():
             atomic_write_bytes(self.out_dir / "figures" / f"{stage}-{name}.png", self.store.get_bytes(ref))
+
+    def export_metrics(self, scores: EvaluationArtifact) -> None:
+        """``OUT/metrics.md`` (the table), ``OUT/mean_metrics_dict.json`` and ``OUT/error_maps/<split>/*.png``."""
+        atomic_write_text(self.out_dir / "metrics.md", scores.table_markdown + "\n")
+        if scores.mean_metrics is not None:
+            atomic_write_bytes(self.out_dir / "mean_metrics_dict.json", self.store.get_bytes(scores.mean_metrics))
+        for split in scores.splits:
+            for frame in split.frames:
+                atomic_write_bytes(self.out_dir / "error_maps" / split.split / f"{frame.item_id}.png",
+                                   self.store.get_bytes(frame.error_map))
 
     def write_report(self, scene: str, scene_root: Path, fingerprint: str | None, params: BaseModel,
                      failed: bool) -> RunReport:

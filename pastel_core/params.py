@@ -5,6 +5,7 @@ Each stage adds its config here as it lands; defaults follow the paper.
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.evaluate.stage import EvaluateConfig
 from pastel_core.expand.stage import ExpandConfig
 from pastel_core.panorama.stage import PanoramaConfig
 from pastel_core.prior.stage import PriorConfig
@@ -21,3 +22,4 @@ class ReconstructParams(BaseModel):
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig, description="Stage 4: trajectories.")
     expand: ExpandConfig = Field(default_factory=ExpandConfig, description="Stage 5a: comprehensive view expansion.")
     prior: PriorConfig = Field(default_factory=PriorConfig, description="Stage 5b: generative prior.")
+    evaluate: EvaluateConfig = Field(default_factory=EvaluateConfig, description="Stage 7: evaluation protocol.")

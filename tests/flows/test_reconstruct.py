@@ -7,6 +7,7 @@ import os
 import numpy as np
 import pytest
 
+from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.expand import ExpandArtifact
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
@@ -30,7 +31,7 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     assert first.status == "completed"
     assert [(s.name, s.status.value) for s in first.stages] == [
         ("ingest", "completed"), ("panorama", "completed"), ("trajectory", "completed"), ("expand", "completed"),
-        ("prior", "completed")]
+        ("prior", "completed"), ("evaluate", "completed")]
     for name in ("panorama", "coverage", "top_view"):
         assert (out1 / "figures" / f"trajectory-{name}.png").stat().st_size > 1000
     report = json.loads((out1 / "report.json").read_text())
@@ -41,24 +42,30 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     assert rgb.dtype == np.uint8 and rgb.shape[0] == manifest.stats.num_train
     expanded = ExpandArtifact.model_validate_json((out1 / "stages" / "expand.json").read_text())
     assert len(expanded.trajectories) == 8 and all(store.is_intact(r) for r in expanded.refs())
+    scores = EvaluationArtifact.model_validate_json((out1 / "stages" / "evaluate.json").read_text())
+    assert [s.split for s in scores.splits] == ["val", "beyond"] and all(store.is_intact(r) for r in scores.refs())
+    assert set(json.loads((out1 / "mean_metrics_dict.json").read_text())) == {"psnr", "ssim", "lpips", "mpsnr",
+                                                                             "mssim", "mlpips"}
+    assert "| warp + panorama prior |" in (out1 / "metrics.md").read_text()
+    assert len(list((out1 / "error_maps" / "beyond").glob("*.png"))) == len(scores.splits[1].frames)
 
     second, _ = run(tiny_scene_copy, "run2")
     assert all(s.cache_hit for s in second.stages)
-    assert [s.status.value for s in second.stages] == ["cached"] * 5
+    assert [s.status.value for s in second.stages] == ["cached"] * 6
 
     # A damaged store object is detected and the stage recomputed.
     damaged = store.path_of(manifest.splits["train"].depth_m)
     os.chmod(damaged, 0o644)
     damaged.unlink()
     third, _ = run(tiny_scene_copy, "run3")
-    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 4
+    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 5
     assert store.is_intact(manifest.splits["train"].depth_m)
 
     # Editing the scene changes its fingerprint: no stale cache hit.
     (tiny_scene_copy / "extra.json").write_text(
         (tiny_scene_copy / "extra.json").read_text().replace('"fps": 30.0', '"fps": 24.0'))
     fourth, out4 = run(tiny_scene_copy, "run4")
-    assert [s.status.value for s in fourth.stages] == ["completed"] * 5
+    assert [s.status.value for s in fourth.stages] == ["completed"] * 6
     assert SceneArtifact.model_validate_json((out4 / "stages" / "ingest.json").read_text()).fps == 24.0
 
 

@@ -1,0 +1,67 @@
+"""Scoring any method's predictions: a folder of images in MoSca's layout
+(one image per evaluation frame, matched to the split's frames in sorted
+file-name order), against a scene's ground truth under a named protocol.
+
+``pastel eval PRED_DIR SCENE --protocol dycheck --json`` calls this, so other
+methods are scored by the same code as pastel's own renders.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from pastel_core.artifacts.evaluate import SplitScore
+from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.errors import ArtifactError, SceneError
+from pastel_core.evaluate.protocols import get_protocol
+from pastel_core.evaluate.stage import EvaluateConfig, lpips_or_reason, score_split
+from pastel_core.evaluate.table import metric_table
+from pastel_core.fileio.images import read_png
+from pastel_core.fileio.store import ArtifactStore
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def read_predictions(pred_dir: Path, count: int, width: int, height: int) -> np.ndarray:
+    """uint8 [count, H, W, 3] from the sorted image files of ``pred_dir``."""
+    pred_dir = Path(pred_dir)
+    if not pred_dir.is_dir():
+        raise SceneError(pred_dir, "prediction folder does not exist")
+    files = sorted(p for p in pred_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if len(files) != count:
+        raise SceneError(pred_dir, f"{len(files)} prediction images but the split has {count} frames "
+                                   "(one image per frame, in sorted name order)")
+    out = np.zeros((count, height, width, 3), np.uint8)
+    for i, path in enumerate(files):
+        try:
+            image = read_png(path)
+        except ArtifactError as exc:
+            raise SceneError(path, exc.problem) from None
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
+            raise SceneError(path, f"image {image.shape} {image.dtype}; expected uint8 RGB")
+        if image.shape[:2] != (height, width):
+            raise SceneError(path, f"size {image.shape[1]}x{image.shape[0]} (WxH) but the ground truth is "
+                                   f"{width}x{height}")
+        out[i] = image[..., :3]
+    return out
+
+
+def evaluate_folder(pred_dir: Path, scene: SceneArtifact, split: str, cfg: EvaluateConfig,
+                    store: ArtifactStore) -> dict:
+    """Per-frame and mean metrics of the predictions in ``pred_dir`` for ``split`` of ``scene``."""
+    if split not in scene.splits or scene.splits[split].rgb is None:
+        raise SceneError(Path(scene.source.root), f"no '{split}' split with images to evaluate against")
+    s = scene.splits[split]
+    pred = read_predictions(pred_dir, s.num_frames, s.width, s.height)
+    protocol = get_protocol(cfg.protocol)
+    model, reason = lpips_or_reason(cfg)
+    score: SplitScore = score_split(
+        split, pred, store.get_array(s.rgb), s.item_ids, s.time_ids, s.camera_ids, protocol,
+        None if s.covisible is None else store.get_array(s.covisible),
+        None if s.unseen is None else store.get_array(s.unseen), model, cfg, store)
+    method = Path(pred_dir).name
+    return {"protocol": protocol.name, "protocol_description": protocol.description, "split": split,
+            "scene": scene.source.name, "method": method, "width": s.width, "height": s.height,
+            "frames": [{"item_id": f.item_id, **f.metrics} for f in score.frames], "mean": score.mean,
+            "lpips_unavailable": reason, "table_markdown": metric_table(scene.source.name, method, protocol,
+                                                                          [score], reason)}

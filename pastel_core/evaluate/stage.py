@@ -1,0 +1,99 @@
+"""The evaluation stage: every evaluation view of a scene scored under a
+named protocol (``protocols.py``), with per-frame error maps and DyCheck's
+``mean_metrics_dict.json``.
+
+* ``val`` (DyCheck's multi-camera validation views): full-image metrics and,
+  for dycheck and som, the covisibility-masked ones.
+* ``beyond`` (synthetic scenes): the same, plus the metrics restricted to the
+  surface no training frame saw (the generator's ``unseen`` mask), which the
+  real benchmarks cannot measure. Any split with an ``unseen`` mask gets them.
+"""
+
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from pastel_core.artifacts.evaluate import EvaluationArtifact, FrameScore, SplitScore
+from pastel_core.artifacts.models import MediaType, SceneArtifact
+from pastel_core.artifacts.panorama import PanoramaArtifact
+from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, load_lpips
+from pastel_core.evaluate.predict import predict_splits
+from pastel_core.evaluate.protocols import DYCHECK_KEYS, Protocol, frame_metrics, get_protocol, mean_metrics
+from pastel_core.evaluate.table import metric_table
+from pastel_core.expand.stage import ExpandConfig
+from pastel_core.fileio.images import encode_png
+from pastel_core.fileio.store import ArtifactStore
+from pastel_core.prior.stage import PriorConfig
+
+
+class EvaluateConfig(BaseModel):
+    """Evaluation: protocol, splits and the LPIPS weight files."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    protocol: str = Field("dycheck", description="dycheck | som | cognvs.")
+    splits: tuple[str, ...] = Field(("val", "beyond"), description="Splits to evaluate, where the scene has them.")
+    lpips_alexnet: Path | None = Field(
+        None, description="torchvision alexnet-owt-7be5be79.pth (default: $TORCH_HOME/hub/checkpoints/).")
+    lpips_linear: Path | None = Field(
+        None, description="LPIPS v0.1 alex.pth (default: the installed lpips package's file).")
+    error_map_max: float = Field(0.25, gt=0, description="Mean absolute RGB error shown as the top of the map.")
+
+
+def error_map_png(pred: np.ndarray, gt: np.ndarray, vmax: float) -> bytes:
+    """|pred - gt| averaged over RGB, scaled to ``vmax``, with OpenCV's turbo colour map."""
+    err = np.abs(pred.astype(np.float32) - gt.astype(np.float32)).mean(-1) / 255.0
+    level = np.clip(err / vmax * 255.0, 0, 255).astype(np.uint8)
+    return encode_png(cv2.cvtColor(cv2.applyColorMap(level, cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB))
+
+
+def lpips_or_reason(cfg: EvaluateConfig) -> tuple[AlexLpips | None, str | None]:
+    try:
+        return load_lpips(cfg.lpips_alexnet, cfg.lpips_linear), None
+    except LpipsUnavailable as err:
+        return None, str(err)
+
+
+def score_split(name: str, pred: np.ndarray, gt: np.ndarray, item_ids, time_ids, camera_ids, protocol: Protocol,
+                covisible: np.ndarray | None, unseen: np.ndarray | None, model: AlexLpips | None,
+                cfg: EvaluateConfig, store: ArtifactStore) -> SplitScore:
+    frames = []
+    for i, item in enumerate(item_ids):
+        metrics = frame_metrics(pred[i], gt[i], protocol, None if covisible is None else covisible[i],
+                                None if unseen is None else unseen[i], "unseen", model)
+        png = store.put_bytes(error_map_png(pred[i], gt[i], cfg.error_map_max), MediaType.PNG, f"error map {item}")
+        frames.append(FrameScore(item_id=item, time_id=time_ids[i], camera_id=camera_ids[i], metrics=metrics,
+                                 error_map=png))
+    return SplitScore(split=name, width=gt.shape[2], height=gt.shape[1], frames=tuple(frames),
+                      mean=mean_metrics([f.metrics for f in frames]),
+                      predictions=store.put_array(pred, f"{name} predictions uint8 [N, H, W, 3]"))
+
+
+def evaluate_stage(scene: SceneArtifact, panorama: PanoramaArtifact, cfg: EvaluateConfig, expand: ExpandConfig,
+                   prior: PriorConfig, store: ArtifactStore) -> EvaluationArtifact:
+    start = time.perf_counter()
+    protocol = get_protocol(cfg.protocol)
+    model, reason = lpips_or_reason(cfg)
+    predictions = predict_splits(scene, panorama, cfg.splits, expand, prior, store)
+    scores = []
+    for name, (_, refined) in predictions.items():
+        split = scene.splits[name]
+        if split.rgb is None:
+            continue
+        scores.append(score_split(
+            name, refined, store.get_array(split.rgb), split.item_ids, split.time_ids, split.camera_ids, protocol,
+            None if split.covisible is None else store.get_array(split.covisible),
+            None if split.unseen is None else store.get_array(split.unseen), model, cfg, store))
+    method = f"warp + {prior.backend} prior"
+    val = next((s for s in scores if s.split == "val"), None)
+    mean_ref = None
+    if val is not None:
+        payload = {k: val.mean.get(k) for k in DYCHECK_KEYS if k in val.mean}
+        mean_ref = store.put_bytes(json.dumps(payload, indent=2).encode(), MediaType.JSON, "mean_metrics_dict.json")
+    return EvaluationArtifact(protocol=protocol.name, protocol_description=protocol.description, method=method,
+                              splits=tuple(scores), mean_metrics=mean_ref, lpips_unavailable=reason,
+                              table_markdown=metric_table(scene.source.name, method, protocol, scores, reason),
+                              seconds=time.perf_counter() - start)

@@ -14,15 +14,12 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from pastel_core.expand.points import moving_points
-from pastel_core.expand.stage import ExpandConfig, load_frames, splat_view, static_cloud
-from pastel_core.expand.warp import SplatPoints, paper_video
+from pastel_core.evaluate.predict import refine_split, warp_split
+from pastel_core.expand.stage import ExpandConfig, load_frames, static_cloud
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
-from pastel_core.prior.base import PriorInputs, ViewGeometry, make_prior
-from pastel_core.prior.stage import PriorConfig, panorama_lookup
+from pastel_core.prior.stage import PriorConfig
 from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
 
@@ -40,31 +37,17 @@ def prior_psnr_beyond(scene: Path, store: ArtifactStore) -> dict:
         raise ValueError(f"{scene}: no 'beyond' split (only synthetic scenes have one)")
     pano = build_panorama_stage(art, PanoramaConfig(), store)
     frames = load_frames(art, store)
-    ecfg, pcfg = ExpandConfig(), PriorConfig()
+    ecfg = ExpandConfig()
     static, _ = static_cloud(frames, ecfg)
-    beyond, train = art.splits["beyond"], art.splits["train"]
+    beyond = art.splits["beyond"]
     gt = store.get_array(beyond.rgb).astype(np.float32) / 255.0
     unseen = store.get_array(beyond.unseen) if beyond.unseen is not None else np.zeros(gt.shape[:3], bool)
-    cams, Ks = store.get_array(beyond.cam_from_world), store.get_array(beyond.intrinsics)
-    train_index = {t: i for i, t in enumerate(train.time_ids)}
-    warped = np.zeros(gt.shape, np.uint8)
-    valid = np.zeros(gt.shape[:3], bool)
-    for i, t in enumerate(beyond.time_ids):
-        pts = SplatPoints.concat([static, moving_points(frames, train_index[t])])
-        view = splat_view(pts, torch.from_numpy(cams[i]), torch.from_numpy(Ks[i]), beyond.width, beyond.height, ecfg)
-        warped[i], valid[i] = view.rgb.numpy(), view.valid.numpy()
-    lookup = panorama_lookup(pano, store)
-    reference = np.asarray(store.get_array(train.rgb)[: pcfg.num_reference], np.float32) / 255.0
+    warped = warp_split(beyond, art.splits["train"], frames, static, ecfg, store)
+    valid = warped.valid
     result = {"scene": scene.name, "frames": len(gt), "invisible_fraction": float((~valid).mean()),
               "unseen_invisible_fraction": float((unseen & ~valid).mean())}
     for name in BACKENDS:
-        prior = make_prior(name, **PriorConfig(backend=name).backend_options())
-        refined = np.zeros_like(gt)
-        for cam_id in sorted(set(beyond.camera_ids)):
-            sel = [i for i, c in enumerate(beyond.camera_ids) if c == cam_id]  # one static camera: a video
-            inputs = PriorInputs(paper_video(warped[sel], valid[sel]), valid[sel],
-                                 reference, None, ViewGeometry(cams[sel], Ks[sel], lookup))
-            refined[sel] = prior.refine(inputs)
+        refined = refine_split(warped, beyond, art, pano, PriorConfig(backend=name), store).astype(np.float32) / 255.0
         result[name] = {"psnr_invisible": _psnr(refined[~valid], gt[~valid]),
                         "psnr_unseen_invisible": _psnr(refined[unseen & ~valid], gt[unseen & ~valid]),
                         "psnr_full": _psnr(refined, gt)}

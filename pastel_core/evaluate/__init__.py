@@ -1,0 +1,1 @@
+"""Stage 7, evaluation: DyCheck-protocol metrics and their peers (docs/evaluation.md)."""

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, lpips, load_lpips
+from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, load_lpips, lpips
 
 
 def _write_weights(tmp_path, seed=0):

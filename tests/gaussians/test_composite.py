@@ -124,3 +124,17 @@ def test_the_torch_backend_runs_on_cuda_and_matches_cpu():  # pragma: no cover -
     cpu = _render(params, composite_tiles)
     gpu = _render([p.cuda() for p in params], composite_tiles, cams=_cameras(torch.float32).cuda())
     torch.testing.assert_close(gpu.rgb.cpu(), cpu.rgb.float(), atol=1e-5, rtol=1e-5)
+
+
+def test_extra_colour_channels_composite_like_rgb():
+    """D = 4 (RGB plus a flag, as the fit's dynamic-mask term uses): each channel equals its own render."""
+    means, quats, log_scales, logits, colours = _scene(n=80, seed=6)
+    flag = (torch.arange(len(means)) % 2).to(F64)[:, None]
+    K = _intrinsics(29, 21).expand(2, 3, 3)
+    args = (means, quats, log_scales.exp(), torch.sigmoid(logits))
+    four = rasterize(*args, torch.cat([colours, flag], 1), _cameras(), K, 29, 21, backend="torch")
+    rgb = rasterize(*args, colours, _cameras(), K, 29, 21, backend="torch")
+    only_flag = rasterize(*args, flag, _cameras(), K, 29, 21, backend="dense")
+    torch.testing.assert_close(four.rgb[..., :3], rgb.rgb, atol=1e-12, rtol=0)
+    torch.testing.assert_close(four.rgb[..., 3:], only_flag.rgb, atol=1e-12, rtol=0)
+    torch.testing.assert_close(four.depth, rgb.depth, atol=1e-12, rtol=0)

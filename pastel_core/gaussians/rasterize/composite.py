@@ -177,7 +177,7 @@ def _with_ones(feat_pairs: Tensor) -> Tensor:
 def composite_tiles(proj: Projected, opacities: Tensor, colors: Tensor, width: int, height: int,
                     background: Tensor | None = None, tile: int = 8, chunk: int = 64,
                     budget: int = 1 << 19) -> Rendered:
-    """Colour, expected depth and alpha per camera; ``colors`` is [N, 3] or per camera [C, N, 3]."""
+    """Colour, expected depth and alpha per camera; ``colors`` is [N, D] or per camera [C, N, D]."""
     bins = bin_tiles(proj, width, height, tile)
     g, cam = bins.gaussian, bins.camera
     blocks = plan_blocks(bins, width, height, opacities.detach()[g] >= ALPHA_CLAMPED, budget, chunk)
@@ -186,7 +186,8 @@ def composite_tiles(proj: Projected, opacities: Tensor, colors: Tensor, width: i
     rgb = colors[cam, g] if colors.dim() == 3 else colors[g]
     feat = torch.cat([rgb, proj.depths[cam, g, None]], -1)
     image = untile(_Composite.apply(q, feat, blocks, bins.num_tiles, tile, chunk), bins, height, width)
-    colour, alpha = image[..., :3], image[..., 4]
+    d = rgb.shape[-1]
+    colour, alpha = image[..., :d], image[..., d + 1]
     if background is not None:
         colour = colour + (1.0 - alpha)[..., None] * background
-    return Rendered(colour, image[..., 3] / alpha.clamp_min(1e-10), alpha)
+    return Rendered(colour, image[..., d] / alpha.clamp_min(1e-10), alpha)

@@ -32,7 +32,7 @@ def gsplat_available() -> bool:
 def rasterize_gsplat(means: Tensor, quats_wxyz: Tensor, scales: Tensor, opacities: Tensor, colors: Tensor,
                      cam_from_world: Tensor, K: Tensor, width: int, height: int, near: float, far: float,
                      background: Tensor | None, sh_degree: int | None):
-    """(rgb [C, H, W, 3], depth [C, H, W], alpha [C, H, W], meta) from ``gsplat.rasterization``."""
+    """(colour [C, H, W, D], depth [C, H, W], alpha [C, H, W], meta) from ``gsplat.rasterization``."""
     if not means.is_cuda:
         raise BackendError("the gsplat backend needs CUDA tensors (gsplat has no CPU path); use backend 'torch'")
     try:
@@ -43,9 +43,10 @@ def rasterize_gsplat(means: Tensor, quats_wxyz: Tensor, scales: Tensor, opacitie
     K_gsplat[:, 0, 2] += 0.5
     K_gsplat[:, 1, 2] += 0.5
     num_cams = cam_from_world.shape[0]
-    backgrounds = None if background is None else background.expand(num_cams, 3).contiguous()
+    d = colors.shape[-1] if sh_degree is None else 3
+    backgrounds = None if background is None else background.expand(num_cams, d).contiguous()
     render, alphas, meta = rasterization(
         means, quats_wxyz, scales, opacities, colors, cam_from_world, K_gsplat, width, height,
         near_plane=near, far_plane=far, eps2d=0.3, sh_degree=sh_degree, packed=False, backgrounds=backgrounds,
         render_mode="RGB+ED", rasterize_mode="classic")
-    return render[..., :3], render[..., 3], alphas[..., 0], meta
+    return render[..., :d], render[..., d], alphas[..., 0], meta

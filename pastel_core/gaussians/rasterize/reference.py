@@ -26,12 +26,12 @@ T_STOP = 1e-4
 
 @dataclass(frozen=True)
 class Rendered:
-    rgb: Float[Tensor, "C H W 3"]
+    rgb: Float[Tensor, "C H W D"]
     depth: Float[Tensor, "C H W"]  # expected camera z, 0 where alpha is 0
     alpha: Float[Tensor, "C H W"]
 
 
-def composite_dense(proj: Projected, opacities: Float[Tensor, " N"], colors: Float[Tensor, "*C N 3"], width: int,
+def composite_dense(proj: Projected, opacities: Float[Tensor, " N"], colors: Float[Tensor, "*C N D"], width: int,
                     height: int, background: Float[Tensor, "3"] | None = None) -> Rendered:
     num_cams = proj.means2d.shape[0]
     dtype = proj.means2d.dtype
@@ -57,7 +57,7 @@ def composite_dense(proj: Projected, opacities: Float[Tensor, " N"], colors: Flo
             colour = colour + t_final[:, None] * background
         alpha_out = 1.0 - t_final
         depth = (weight @ z) / alpha_out.clamp_min(1e-10)
-        rgbs.append(colour.reshape(height, width, 3))
+        rgbs.append(colour.reshape(height, width, -1))
         depths.append(depth.reshape(height, width))
         alphas.append(alpha_out.reshape(height, width))
     return Rendered(torch.stack(rgbs), torch.stack(depths), torch.stack(alphas))

@@ -13,8 +13,9 @@ Backends (``backend=``):
 
 Inputs follow gsplat's conventions where pastel's do not decide otherwise:
 post-activation scales and opacities, quaternions (w, x, y, z), colours
-either RGB ``[N, 3]`` (or per camera ``[C, N, 3]``) or, with ``sh_degree``,
-SH coefficients ``[N, K, 3]``; cameras are ``cam_from_world`` (OpenCV axes)
+either D channels ``[N, D]`` (or per camera ``[C, N, D]``; RGB, or RGB plus
+extra features such as a dynamic flag) or, with ``sh_degree``, SH
+coefficients ``[N, K, 3]``; cameras are ``cam_from_world`` (OpenCV axes)
 with intrinsics ``K`` in pastel's pixels (centres at integer coordinates).
 Gradients reach every Gaussian parameter and ``cam_from_world``.
 """
@@ -38,7 +39,7 @@ BACKENDS = ("auto", "torch", "gsplat", "dense")
 
 @dataclass(frozen=True)
 class Rasterized:
-    rgb: Float[Tensor, "C H W 3"]
+    rgb: Float[Tensor, "C H W D"]  # the composited colour channels (RGB, plus any extra ones given)
     depth: Float[Tensor, "C H W"]  # expected camera z (sum w z / alpha); 0 where alpha is 0
     alpha: Float[Tensor, "C H W"]
     # The screen-space means the compositor used (call .retain_grad() before backward for densification);
@@ -73,9 +74,9 @@ def _check_shapes(means, quats, scales, opacities, colors, cam_from_world, K, sh
     if sh_degree is not None:
         ok = colors.dim() == 3 and colors.shape[0] == n and colors.shape[2] == 3
     else:
-        ok = tuple(colors.shape) in ((n, 3), (c, n, 3))
+        ok = (colors.dim() == 2 and colors.shape[0] == n) or (colors.dim() == 3 and colors.shape[:2] == (c, n))
     if not ok:
-        want = "[N, K, 3] SH coefficients" if sh_degree is not None else "[N, 3] or [C, N, 3] RGB"
+        want = "[N, K, 3] SH coefficients" if sh_degree is not None else "[N, D] or [C, N, D] colours"
         raise ShapeError("rasterize: colors", tuple(colors.shape), want)
 
 
@@ -97,7 +98,7 @@ def rasterize(
                              near, far)
     if sh_degree is not None:
         colors = sh_to_rgb(colors, means, camera_centers(cam_from_world), sh_degree)
-    bg = None if background is None else background.reshape(-1, 1, 1, 3)  # [1 or C, 1, 1, 3]
+    bg = None if background is None else background.reshape(-1, 1, 1, colors.shape[-1])  # [1 or C, 1, 1, D]
     if chosen == "dense":
         out = composite_dense(proj, opacities, colors, width, height, None)
     else:

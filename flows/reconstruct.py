@@ -1,6 +1,6 @@
 """``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
 
-Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a), prior (5b), evaluate (7); every
+Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a), prior (5b), fit (6a), evaluate (7); every
 later stage adds its task here, in pipeline order. Until the 4D scene renders, ``evaluate`` scores the
 warp + prior predictions of the evaluation views.
 """
@@ -16,6 +16,7 @@ from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
 from tasks.evaluate import evaluate
 from tasks.expand import expand
+from tasks.fit import fit
 from tasks.ingest import ingest
 from tasks.panorama import panorama
 from tasks.prior import prior
@@ -36,6 +37,7 @@ def reconstruct_scene(
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
         expanded = runner.run("expand", expand, scene_artifact, plan, params.expand, store)
         runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)
+        runner.run("fit", fit, scene_artifact, params.fit, params.expand, store)
         scores = runner.run("evaluate", evaluate, scene_artifact, pano, params.evaluate, params.expand, params.prior,
                             store)
         runner.export_metrics(scores)

@@ -7,6 +7,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.evaluate.stage import EvaluateConfig
 from pastel_core.expand.stage import ExpandConfig
+from pastel_core.gaussians.fit import FitConfig
 from pastel_core.panorama.stage import PanoramaConfig
 from pastel_core.prior.stage import PriorConfig
 from pastel_core.scenes.ingest import IngestConfig
@@ -22,4 +23,5 @@ class ReconstructParams(BaseModel):
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig, description="Stage 4: trajectories.")
     expand: ExpandConfig = Field(default_factory=ExpandConfig, description="Stage 5a: comprehensive view expansion.")
     prior: PriorConfig = Field(default_factory=PriorConfig, description="Stage 5b: generative prior.")
+    fit: FitConfig = Field(default_factory=FitConfig, description="Stage 6a: fit the 4D Gaussians to the input.")
     evaluate: EvaluateConfig = Field(default_factory=EvaluateConfig, description="Stage 7: evaluation protocol.")

@@ -29,6 +29,8 @@ STAGES: dict[str, StageInfo] = {
                                            "errors.py"), 1),
     "expand": StageInfo("expand", ("expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
     "prior": StageInfo("prior", ("prior", "expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
+    "fit": StageInfo("fit", ("gaussians", "expand", "evaluate", "viz", "fileio", "geometry", "artifacts",
+                             "errors.py"), 1),
     "evaluate": StageInfo("evaluate", ("evaluate", "prior", "expand", "fileio", "geometry", "artifacts",
                                        "errors.py"), 1),
 }

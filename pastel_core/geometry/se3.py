@@ -231,3 +231,28 @@ def interpolate_cam_from_world(
     c0, c1 = camera_centers(cam_from_world_0), camera_centers(cam_from_world_1)
     centres = (1 - t[..., None]) * c0 + t[..., None] * c1
     return make_transform(rot, -(rot @ centres[..., None])[..., 0])
+
+
+def quat_multiply(a_wxyz: Float[Tensor, "*B 4"], b_wxyz: Float[Tensor, "*B 4"]) -> Float[Tensor, "*B 4"]:
+    """Hamilton product ``a b`` (rotate by b, then by a), quaternions ``(w, x, y, z)``."""
+    aw, ax, ay, az = a_wxyz.unbind(-1)
+    bw, bx, by, bz = b_wxyz.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def rot6d_to_rotmat(rot6d: Float[Tensor, "*B 6"]) -> Float[Tensor, "*B 3 3"]:
+    """The continuous 6D rotation representation (Zhou et al. 2019): Gram-Schmidt on two rows.
+
+    Rows as in PyTorch3D's ``rotation_6d_to_matrix``; ``rotmat_to_rot6d`` is its inverse.
+    """
+    _check_last(rot6d, (6,), "rot6d")
+    b1 = torch.nn.functional.normalize(rot6d[..., :3], dim=-1)
+    a2 = rot6d[..., 3:]
+    b2 = torch.nn.functional.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
+    return torch.stack([b1, b2, torch.cross(b1, b2, dim=-1)], dim=-2)
+
+
+def rotmat_to_rot6d(rotation: Float[Tensor, "*B 3 3"]) -> Float[Tensor, "*B 6"]:
+    _check_last(rotation, (3, 3), "rotation")
+    return rotation[..., :2, :].reshape(*rotation.shape[:-2], 6)

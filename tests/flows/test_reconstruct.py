@@ -31,9 +31,10 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     assert first.status == "completed"
     assert [(s.name, s.status.value) for s in first.stages] == [
         ("ingest", "completed"), ("panorama", "completed"), ("trajectory", "completed"), ("expand", "completed"),
-        ("prior", "completed"), ("evaluate", "completed")]
+        ("prior", "completed"), ("fit", "completed"), ("evaluate", "completed")]
     for name in ("panorama", "coverage", "top_view"):
         assert (out1 / "figures" / f"trajectory-{name}.png").stat().st_size > 1000
+    assert (out1 / "figures" / "fit-loss_curve.png").stat().st_size > 1000
     report = json.loads((out1 / "report.json").read_text())
     assert report["stages"][0]["manifest"] == "stages/ingest.json"
     manifest = SceneArtifact.model_validate_json((out1 / "stages" / "ingest.json").read_text())
@@ -51,21 +52,21 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
 
     second, _ = run(tiny_scene_copy, "run2")
     assert all(s.cache_hit for s in second.stages)
-    assert [s.status.value for s in second.stages] == ["cached"] * 6
+    assert [s.status.value for s in second.stages] == ["cached"] * 7
 
     # A damaged store object is detected and the stage recomputed.
     damaged = store.path_of(manifest.splits["train"].depth_m)
     os.chmod(damaged, 0o644)
     damaged.unlink()
     third, _ = run(tiny_scene_copy, "run3")
-    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 5
+    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 6
     assert store.is_intact(manifest.splits["train"].depth_m)
 
     # Editing the scene changes its fingerprint: no stale cache hit.
     (tiny_scene_copy / "extra.json").write_text(
         (tiny_scene_copy / "extra.json").read_text().replace('"fps": 30.0', '"fps": 24.0'))
     fourth, out4 = run(tiny_scene_copy, "run4")
-    assert [s.status.value for s in fourth.stages] == ["completed"] * 6
+    assert [s.status.value for s in fourth.stages] == ["completed"] * 7
     assert SceneArtifact.model_validate_json((out4 / "stages" / "ingest.json").read_text()).fps == 24.0
 
 

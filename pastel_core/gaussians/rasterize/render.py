@@ -84,7 +84,7 @@ def rasterize(
     means: Float[Tensor, "N 3"], quats_wxyz: Float[Tensor, "N 4"], scales: Float[Tensor, "N 3"],
     opacities: Float[Tensor, " N"], colors: Tensor, cam_from_world: Float[Tensor, "C 4 4"],
     K: Float[Tensor, "C 3 3"], width: int, height: int, *, near: float = 0.01, far: float = 1e10,
-    background: Float[Tensor, "*C 3"] | None = None, sh_degree: int | None = None, backend: str = "auto",
+    background: Float[Tensor, "*C D"] | None = None, sh_degree: int | None = None, backend: str = "auto",
     tile: int = 8, chunk: int = 64,
 ) -> Rasterized:
     _check_shapes(means, quats_wxyz, scales, opacities, colors, cam_from_world, K, sh_degree)

@@ -1,0 +1,177 @@
+"""Fitting the 4D Gaussian scene to the input frames (stage ``fit``), and the
+optimisation loop the refinement (stage ``refine``) continues.
+
+Per step, one training frame t (a fixed-seed permutation per epoch):
+
+* colour: ``0.8 L1 + 0.2 (1 - SSIM)`` (kornia's SSIM, 11-tap Gaussian);
+* depth: L1 of rendered vs. input z-depth over valid pixels, divided by the
+  frame's median depth (so the weight does not depend on the scene's scale);
+* mask: MSE between the rendered alpha of the dynamic Gaussians (an extra
+  colour channel that is 1 on dynamic Gaussians) and the dynamic mask;
+* motion: the second difference over time of the motion bases.
+
+Adam with per-parameter learning rates (position ones scaled by the scene
+extent, as 3DGS does); adaptive density control (``densify.py``) every
+``densify_every`` steps within ``[densify_from, densify_until)``. Seeds are
+fixed; on CPU the result is deterministic.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import kornia
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from torch import Tensor
+
+from pastel_core.gaussians.densify import DensifyConfig, GradStats, densify_set
+from pastel_core.gaussians.model import GaussianScene
+from pastel_core.gaussians.rasterize import Rasterized, rasterize
+
+
+class FitConfig(BaseModel):
+    """Fit of the 4D Gaussians to the input frames."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    steps: int = Field(600, ge=1, description="Optimisation steps (one training frame each).")
+    num_bases: int = Field(10, ge=1, description="Motion bases K (Shape of Motion: 10).")
+    max_dynamic_init: int = Field(4000, ge=0, description="Dynamic Gaussians at initialisation (subsampled).")
+    max_gaussians: int = Field(40000, ge=1, description="Budget of Gaussians for densification.")
+    init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity.")
+    lr_means: float = Field(2e-3, gt=0, description="Position learning rate x scene extent.")
+    lr_quats: float = Field(5e-3, gt=0, description="Quaternion learning rate.")
+    lr_scales: float = Field(1e-2, gt=0, description="Log-scale learning rate.")
+    lr_opacity: float = Field(5e-2, gt=0, description="Opacity-logit learning rate.")
+    lr_colors: float = Field(2e-2, gt=0, description="Colour-logit learning rate.")
+    lr_motion_logits: float = Field(1e-2, gt=0, description="Motion-coefficient learning rate.")
+    lr_bases: float = Field(2e-3, gt=0, description="Motion-basis learning rate (translations x extent).")
+    ssim_weight: float = Field(0.2, ge=0, le=1, description="Weight of (1 - SSIM) in the colour loss.")
+    depth_weight: float = Field(0.5, ge=0, description="Weight of the depth term.")
+    mask_weight: float = Field(0.5, ge=0, description="Weight of the dynamic-mask term.")
+    motion_weight: float = Field(0.1, ge=0, description="Weight of the motion-basis acceleration term.")
+    densify_every: int = Field(100, ge=1, description="Steps between densifications.")
+    densify_from: int = Field(100, ge=0, description="First step that densifies.")
+    densify_until: int = Field(450, ge=0, description="No densification from this step on.")
+    grad_threshold: float = Field(2e-4, gt=0, description="Screen-space gradient that triggers clone/split.")
+    dense_fraction: float = Field(0.01, gt=0, description="Clone below, split above this fraction of the extent.")
+    min_opacity: float = Field(0.005, gt=0, lt=1, description="Prune below this opacity.")
+    background: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Background colour.")
+    seed: int = Field(0, description="Seed of frame order, initialisation and densification.")
+    backend: str = Field("auto", description="Rasterizer backend: auto | torch | gsplat.")
+
+
+@dataclass(frozen=True)
+class View:
+    """A supervision image: camera, time and targets (None where absent)."""
+
+    t: int
+    cam_from_world: Tensor  # [4, 4]
+    K: Tensor  # [3, 3]
+    rgb: Tensor  # [H, W, 3] in [0, 1]
+    depth_m: Tensor | None = None  # [H, W], 0 = invalid
+    dynamic_mask: Tensor | None = None  # [H, W] bool
+    rgb_mask: Tensor | None = None  # [H, W] bool: where the colour loss applies (None = everywhere)
+
+
+@dataclass
+class FitLog:
+    steps: list[int] = field(default_factory=list)
+    losses: dict[str, list[float]] = field(default_factory=dict)
+    events: list[dict] = field(default_factory=list)
+
+    def record(self, step: int, terms: dict[str, float]) -> None:
+        self.steps.append(step)
+        for k, v in terms.items():
+            self.losses.setdefault(k, []).append(v)
+
+
+def scene_extent(scene: GaussianScene, cams: Tensor) -> float:
+    """Radius of the camera centres and static means around their centroid (3DGS's ``cameras_extent``)."""
+    centres = torch.linalg.inv(cams)[:, :3, 3]
+    pts = torch.cat([centres, scene.static.means.detach()]) if len(scene.static) else centres
+    return float(torch.quantile((pts - pts.mean(0)).norm(dim=-1), 0.9).clamp_min(1e-3))
+
+
+def make_optimizer(scene: GaussianScene, cfg: FitConfig, extent: float) -> torch.optim.Adam:
+    groups = []
+    for gset in (scene.static, scene.dynamic):
+        groups += [{"params": [gset.means], "lr": cfg.lr_means * extent},
+                   {"params": [gset.quats], "lr": cfg.lr_quats},
+                   {"params": [gset.log_scales], "lr": cfg.lr_scales},
+                   {"params": [gset.opacity_logits], "lr": cfg.lr_opacity},
+                   {"params": [gset.color_logits], "lr": cfg.lr_colors}]
+    groups += [{"params": [scene.motion_logits], "lr": cfg.lr_motion_logits},
+               {"params": [scene.bases.rot6d], "lr": cfg.lr_bases},
+               {"params": [scene.bases.transl], "lr": cfg.lr_bases * extent}]
+    return torch.optim.Adam(groups, eps=1e-15)
+
+
+def rgb_loss(render: Tensor, target: Tensor, ssim_weight: float, mask: Tensor | None = None) -> Tensor:
+    """``(1 - w) L1 + w (1 - SSIM)`` of [H, W, 3] images; with a mask, both are masked first (L_refine)."""
+    if mask is not None:
+        render, target = render * mask[..., None], target * mask[..., None]
+    l1 = (render - target).abs().mean()
+    if ssim_weight == 0:
+        return l1
+    ssim = kornia.metrics.ssim(render.permute(2, 0, 1)[None], target.permute(2, 0, 1)[None], 11).mean()
+    return (1 - ssim_weight) * l1 + ssim_weight * (1 - ssim)
+
+
+def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int, height: int,
+              mask_rgb: bool = False) -> tuple[Tensor, dict[str, float], Rasterized]:
+    g = scene.at_time(view.t)
+    dynamic_flag = torch.zeros(len(g.means), 1)
+    dynamic_flag[g.num_static:] = 1.0
+    out = rasterize(g.means, g.quats, g.scales, g.opacities, torch.cat([g.colors, dynamic_flag], 1),
+                    view.cam_from_world[None], view.K[None], width, height,
+                    background=torch.tensor([*cfg.background, 0.0]), backend=cfg.backend)
+    if out.means2d.requires_grad:
+        out.means2d.retain_grad()
+    rgb, dyn_alpha, depth = out.rgb[0, ..., :3], out.rgb[0, ..., 3], out.depth[0]
+    terms = {"rgb": rgb_loss(rgb, view.rgb, cfg.ssim_weight, view.rgb_mask if mask_rgb else None)}
+    if view.depth_m is not None and cfg.depth_weight > 0:
+        valid = view.depth_m > 0
+        if bool(valid.any()):
+            scale = view.depth_m[valid].median()
+            terms["depth"] = cfg.depth_weight * ((depth - view.depth_m).abs()[valid]).mean() / scale
+    if view.dynamic_mask is not None and cfg.mask_weight > 0:
+        terms["mask"] = cfg.mask_weight * (dyn_alpha - view.dynamic_mask.float()).square().mean()
+    if cfg.motion_weight > 0:
+        terms["motion"] = cfg.motion_weight * scene.bases.acceleration_loss()
+    total = sum(terms.values())
+    return total, {k: float(v.detach()) for k, v in terms.items()}, out
+
+
+def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int, cfg: FitConfig, width: int,
+             height: int, steps: int, extent: float, densify: bool, log: FitLog,
+             progress: Callable[[int, int, dict], None] | None = None, start_step: int = 0) -> GaussianScene:
+    """``steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i)."""
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    optimizer = make_optimizer(scene, cfg, extent)
+    dcfg = DensifyConfig(cfg.grad_threshold, cfg.dense_fraction, cfg.min_opacity, cfg.max_gaussians)
+    stats = GradStats.zeros(len(scene.static) + len(scene.dynamic))
+    order: list[int] = []
+    for step in range(start_step, start_step + steps):
+        if not order:
+            order = torch.randperm(num_views, generator=gen).tolist()
+        view = views(order.pop())
+        optimizer.zero_grad(set_to_none=True)
+        loss, terms, out = view_loss(scene, view, cfg, width, height, mask_rgb=view.rgb_mask is not None)
+        loss.backward()
+        optimizer.step()
+        log.record(step, {"total": float(loss.detach()), **terms})
+        if densify and out.means2d.grad is not None:
+            stats.add(out.means2d.grad[0].detach(), out.radii[0].detach().gt(0).all(-1), width, height)
+            if cfg.densify_from <= step < cfg.densify_until and (step + 1) % cfg.densify_every == 0:
+                n_static = len(scene.static)
+                mean = stats.mean()
+                events = {"step": step}
+                for which, part in (("static", mean[:n_static]), ("dynamic", mean[n_static:])):
+                    events[which] = densify_set(scene, which, part, dcfg, extent, optimizer, gen)
+                events["gaussians"] = len(scene.static) + len(scene.dynamic)
+                log.events.append(events)
+                stats = GradStats.zeros(len(scene.static) + len(scene.dynamic))
+        if progress is not None:
+            progress(step + 1 - start_step, steps, terms)
+    return scene

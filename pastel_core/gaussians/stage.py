@@ -1,0 +1,101 @@
+"""Stage 6a, ``fit``: the 4D Gaussian scene initialised from the training
+frames (``init.py``) and fitted to them (``fit.py``)."""
+
+import io
+import json
+import time
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from pastel_core.artifacts.gaussians import FitStats, GaussianSceneArtifact
+from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact
+from pastel_core.errors import ArtifactError
+from pastel_core.evaluate.metrics import psnr
+from pastel_core.expand.stage import ExpandConfig, load_frames, static_cloud
+from pastel_core.fileio.images import encode_png
+from pastel_core.fileio.store import ArtifactStore
+from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
+from pastel_core.gaussians.init import init_scene
+from pastel_core.gaussians.model import GaussianScene
+from pastel_core.viz.loss_curve import loss_curve_figure
+
+Progress = Callable[[int, int, dict], None]
+
+
+class TrainingViews:
+    """The input frames as supervision views (targets read from memory maps on demand)."""
+
+    def __init__(self, scene: SceneArtifact, store: ArtifactStore) -> None:
+        train = scene.splits["train"]
+        self.split = train
+        self.rgb = store.get_array(train.rgb, mmap=True)
+        self.depth = None if train.depth_m is None else store.get_array(train.depth_m, mmap=True)
+        self.dynamic = None if train.dynamic_mask is None else store.get_array(train.dynamic_mask, mmap=True)
+        self.cams = torch.from_numpy(store.get_array(train.cam_from_world)).float()
+        self.Ks = torch.from_numpy(store.get_array(train.intrinsics)).float()
+
+    def __len__(self) -> int:
+        return len(self.cams)
+
+    def __call__(self, i: int) -> View:
+        return View(t=i, cam_from_world=self.cams[i], K=self.Ks[i],
+                    rgb=torch.from_numpy(np.array(self.rgb[i])).float() / 255.0,
+                    depth_m=None if self.depth is None else torch.from_numpy(np.array(self.depth[i])),
+                    dynamic_mask=None if self.dynamic is None else torch.from_numpy(np.array(self.dynamic[i])))
+
+
+def train_psnr(scene: GaussianScene, views: TrainingViews, every: int = 4) -> float:
+    """Mean PSNR over every ``every``-th training frame, rendered at its own time and camera."""
+    values = []
+    with torch.no_grad():
+        for i in range(0, len(views), every):
+            out = scene.render(i, views.cams[i][None], views.Ks[i][None], views.split.width, views.split.height)
+            values.append(psnr(np.asarray(out.rgb[0].clamp(0, 1).numpy() * 255, np.uint8), np.asarray(views.rgb[i])))
+    return float(np.mean(values))
+
+
+def save_scene(scene: GaussianScene, store: ArtifactStore, meaning: str) -> ArtifactRef:
+    buffer = io.BytesIO()
+    np.savez(buffer, **scene.arrays())
+    return store.put_bytes(buffer.getvalue(), MediaType.NPZ, meaning)
+
+
+def load_scene(ref: ArtifactRef, store: ArtifactStore) -> GaussianScene:
+    try:
+        with np.load(store.verify(ref), allow_pickle=False) as data:
+            return GaussianScene.from_arrays({k: data[k] for k in data.files})
+    except (KeyError, ValueError) as err:
+        raise ArtifactError(store.path_of(ref), f"not a GaussianScene checkpoint: {err}") from err
+
+
+def save_log(log: FitLog, store: ArtifactStore, title: str) -> tuple[ArtifactRef, ArtifactRef]:
+    losses = store.put_bytes(json.dumps({"steps": log.steps, "losses": log.losses}).encode(), MediaType.JSON,
+                             f"{title} loss curves")
+    figure = store.put_bytes(encode_png(loss_curve_figure(log.steps, log.losses, title)), MediaType.PNG,
+                             f"{title} loss curves figure")
+    return losses, figure
+
+
+def fit_stage(scene: SceneArtifact, cfg: FitConfig, expand: ExpandConfig, store: ArtifactStore,
+              progress: Progress | None = None) -> GaussianSceneArtifact:
+    frames = load_frames(scene, store)
+    static, _ = static_cloud(frames, expand)
+    model = init_scene(frames, static, cfg.num_bases, cfg.max_dynamic_init, cfg.init_opacity, cfg.seed)
+    views = TrainingViews(scene, store)
+    initial = train_psnr(model, views)
+    log = FitLog()
+    start = time.perf_counter()
+    optimise(model, views, len(views), cfg, views.split.width, views.split.height, cfg.steps,
+             scene_extent(model, views.cams), True, log, progress)
+    seconds = time.perf_counter() - start
+    losses, figure = save_log(log, store, "fit")
+    stats = FitStats(steps=cfg.steps, seconds=seconds, steps_per_second=cfg.steps / max(seconds, 1e-9),
+                     num_static=len(model.static), num_dynamic=len(model.dynamic), num_bases=model.bases.num_bases,
+                     canonical_t=model.bases.canonical_t, initial_train_psnr=initial,
+                     final_train_psnr=train_psnr(model, views),
+                     final_losses={k: float(np.mean(v[-20:])) for k, v in log.losses.items()},
+                     densify_events=tuple(log.events))
+    return GaussianSceneArtifact(checkpoint=save_scene(model, store, "4D Gaussian scene (fit)"), losses=losses,
+                                 figures={"loss_curve": figure}, stats=stats)

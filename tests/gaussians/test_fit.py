@@ -1,0 +1,33 @@
+"""The fit stage on the tiny scene: it learns the input frames, it is
+deterministic on CPU, and its checkpoint reads back."""
+
+import numpy as np
+import pytest
+
+from pastel_core.expand.stage import ExpandConfig
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.gaussians.fit import FitConfig
+from pastel_core.gaussians.stage import fit_stage, load_scene
+from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.scenes.source import describe_scene
+
+
+@pytest.fixture(scope="module")
+def ingested(tiny_scene, tmp_path_factory):
+    store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("fit-store")))
+    return ingest_scene(describe_scene(tiny_scene), IngestConfig(), store), store
+
+
+def test_fit_learns_the_frames_deterministically(ingested):
+    scene, store = ingested
+    cfg = FitConfig(steps=150, densify_from=40, densify_every=50, densify_until=120)  # at steps 49 and 99
+    calls = []
+    first = fit_stage(scene, cfg, ExpandConfig(), store, progress=lambda done, total, terms: calls.append(done))
+    second = fit_stage(scene, cfg, ExpandConfig(), store)
+    assert calls[-1] == 150 and len(calls) == 150
+    stats = first.stats
+    assert stats.final_train_psnr > stats.initial_train_psnr + 5, stats
+    assert stats.num_dynamic > 0 and stats.num_static > 0 and len(stats.densify_events) == 2
+    a, b = load_scene(first.checkpoint, store).arrays(), load_scene(second.checkpoint, store).arrays()
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)  # deterministic on CPU
+    assert store.get_bytes(first.figures["loss_curve"])[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,8 +1,8 @@
 """``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
 
-Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a), prior (5b), fit (6a), evaluate (7); every
-later stage adds its task here, in pipeline order. Until the 4D scene renders, ``evaluate`` scores the
-warp + prior predictions of the evaluation views.
+Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a), prior (5b), fit (6a), refine (6b),
+render (6c), evaluate (7); every later stage adds its task here, in pipeline order. ``evaluate`` scores
+the refined 4D scene ("pastel"), the fitted one without the prior, and the warp + prior predictions.
 """
 
 from pathlib import Path
@@ -20,6 +20,8 @@ from tasks.fit import fit
 from tasks.ingest import ingest
 from tasks.panorama import panorama
 from tasks.prior import prior
+from tasks.refine import refine
+from tasks.render import render
 from tasks.trajectory import trajectory
 
 
@@ -36,10 +38,13 @@ def reconstruct_scene(
         pano = runner.run("panorama", panorama, scene_artifact, params.panorama, store)
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
         expanded = runner.run("expand", expand, scene_artifact, plan, params.expand, store)
-        runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)
-        runner.run("fit", fit, scene_artifact, params.fit, params.expand, store)
-        scores = runner.run("evaluate", evaluate, scene_artifact, pano, params.evaluate, params.expand, params.prior,
-                            store)
+        refined_videos = runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)
+        fitted = runner.run("fit", fit, scene_artifact, params.fit, params.expand, store)
+        refined = runner.run("refine", refine, scene_artifact, fitted, plan, expanded, refined_videos, params.fit,
+                             params.refine, store)
+        rendered = runner.run("render", render, scene_artifact, fitted, refined, plan, params.render, store)
+        scores = runner.run("evaluate", evaluate, scene_artifact, pano, rendered, params.evaluate, params.expand,
+                            params.prior, store)
         runner.export_metrics(scores)
     except Exception:
         runner.write_report(Path(scene).name, Path(scene).resolve(),

@@ -4,6 +4,7 @@ record everything for ``report.json``."""
 
 import datetime as dt
 import json
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -76,13 +77,15 @@ class StageRunner:
             atomic_write_bytes(self.out_dir / "figures" / f"{stage}-{name}.png", self.store.get_bytes(ref))
 
     def export_metrics(self, scores: EvaluationArtifact) -> None:
-        """``OUT/metrics.md`` (the table), ``OUT/mean_metrics_dict.json`` and ``OUT/error_maps/<split>/*.png``."""
+        """``OUT/metrics.md`` (the table), ``OUT/mean_metrics_dict.json`` and
+        ``OUT/error_maps/<method>/<split>/*.png``."""
         atomic_write_text(self.out_dir / "metrics.md", scores.table_markdown + "\n")
         if scores.mean_metrics is not None:
             atomic_write_bytes(self.out_dir / "mean_metrics_dict.json", self.store.get_bytes(scores.mean_metrics))
         for split in scores.splits:
             for frame in split.frames:
-                atomic_write_bytes(self.out_dir / "error_maps" / split.split / f"{frame.item_id}.png",
+                method = re.sub(r"[^a-z0-9]+", "-", split.method.lower()).strip("-")
+                atomic_write_bytes(self.out_dir / "error_maps" / method / split.split / f"{frame.item_id}.png",
                                    self.store.get_bytes(frame.error_map))
 
     def write_report(self, scene: str, scene_root: Path, fingerprint: str | None, params: BaseModel,

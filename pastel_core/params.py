@@ -8,6 +8,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from pastel_core.evaluate.stage import EvaluateConfig
 from pastel_core.expand.stage import ExpandConfig
 from pastel_core.gaussians.fit import FitConfig
+from pastel_core.gaussians.outputs import RenderConfig
+from pastel_core.gaussians.refine import RefineConfig
 from pastel_core.panorama.stage import PanoramaConfig
 from pastel_core.prior.stage import PriorConfig
 from pastel_core.scenes.ingest import IngestConfig
@@ -24,4 +26,6 @@ class ReconstructParams(BaseModel):
     expand: ExpandConfig = Field(default_factory=ExpandConfig, description="Stage 5a: comprehensive view expansion.")
     prior: PriorConfig = Field(default_factory=PriorConfig, description="Stage 5b: generative prior.")
     fit: FitConfig = Field(default_factory=FitConfig, description="Stage 6a: fit the 4D Gaussians to the input.")
+    refine: RefineConfig = Field(default_factory=RefineConfig, description="Stage 6b: strategic supervision.")
+    render: RenderConfig = Field(default_factory=RenderConfig, description="Stage 6c: renders and exports.")
     evaluate: EvaluateConfig = Field(default_factory=EvaluateConfig, description="Stage 7: evaluation protocol.")

@@ -31,8 +31,12 @@ STAGES: dict[str, StageInfo] = {
     "prior": StageInfo("prior", ("prior", "expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
     "fit": StageInfo("fit", ("gaussians", "expand", "evaluate", "viz", "fileio", "geometry", "artifacts",
                              "errors.py"), 1),
+    "refine": StageInfo("refine", ("gaussians", "evaluate", "viz", "fileio", "geometry", "artifacts", "errors.py"),
+                        1),
+    "render": StageInfo("render", ("gaussians", "evaluate", "viz", "fileio", "geometry", "artifacts", "errors.py"),
+                        1),
     "evaluate": StageInfo("evaluate", ("evaluate", "prior", "expand", "fileio", "geometry", "artifacts",
-                                       "errors.py"), 1),
+                                       "errors.py"), 2),
 }
 
 

@@ -7,6 +7,7 @@ from prefect.artifacts import create_markdown_artifact
 from prefect.context import TaskRunContext
 
 from pastel_core.artifacts.evaluate import EvaluationArtifact
+from pastel_core.artifacts.gaussians import RenderArtifact
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.evaluate.stage import EvaluateConfig, evaluate_stage
@@ -17,10 +18,10 @@ from tasks.caching import stage_cache_policy
 
 
 @task(name="evaluate", cache_policy=stage_cache_policy("evaluate"), persist_result=True, result_serializer="json")
-def evaluate(scene: SceneArtifact, pano: PanoramaArtifact, cfg: EvaluateConfig, expand_cfg: ExpandConfig,
-             prior_cfg: PriorConfig, store: StoreSpec) -> EvaluationArtifact:
+def evaluate(scene: SceneArtifact, pano: PanoramaArtifact, rendered: RenderArtifact | None, cfg: EvaluateConfig,
+             expand_cfg: ExpandConfig, prior_cfg: PriorConfig, store: StoreSpec) -> EvaluationArtifact:
     """Per-frame metrics, error maps, mean_metrics_dict.json; the table as a Prefect markdown artifact."""
-    result = evaluate_stage(scene, pano, cfg, expand_cfg, prior_cfg, ArtifactStore(store))
+    result = evaluate_stage(scene, pano, rendered, cfg, expand_cfg, prior_cfg, ArtifactStore(store))
     if TaskRunContext.get() is not None:
         key = re.sub(r"[^a-z0-9-]+", "-", f"metrics-{scene.source.name}".lower()).strip("-")
         create_markdown_artifact(markdown=result.table_markdown, key=key,

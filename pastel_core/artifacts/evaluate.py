@@ -24,6 +24,7 @@ class SplitScore(BaseModel):
     """The metrics of one evaluation split (val: covisibility-masked; beyond: the regions no frame saw)."""
 
     model_config = _FROZEN
+    method: str = Field(description="What produced the predictions (pastel, fit only, warp + prior).")
     split: str = Field(description="Split name: val or beyond.")
     width: int = Field(gt=0, description="Evaluated width in pixels.")
     height: int = Field(gt=0, description="Evaluated height in pixels.")
@@ -39,10 +40,11 @@ class EvaluationArtifact(BaseModel):
     schema_version: Literal[1] = 1
     protocol: str = Field(description="Protocol name: dycheck, som or cognvs.")
     protocol_description: str = Field(description="What the protocol computes.")
-    method: str = Field(description="What produced the predictions (e.g. 'warp + panorama prior').")
-    splits: tuple[SplitScore, ...] = Field(description="One entry per evaluated split.")
+    primary: str = Field(description="The method whose val scores are mean_metrics_dict.json (pastel when the "
+                                     "4D scene renders).")
+    splits: tuple[SplitScore, ...] = Field(description="One entry per (method, split).")
     mean_metrics: ArtifactRef | None = Field(
-        None, description="JSON mean_metrics_dict.json of the val split, with DyCheck's keys.")
+        None, description="JSON mean_metrics_dict.json of the primary method's val split, with DyCheck's keys.")
     lpips_unavailable: str | None = Field(None, description="Why LPIPS is missing (None: it was computed).")
     table_markdown: str = Field(description="The metric table, as in the paper's Table 1.")
     seconds: float = Field(ge=0, description="Wall time of the stage.")

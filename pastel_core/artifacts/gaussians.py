@@ -24,6 +24,15 @@ class FitStats(BaseModel):
     densify_events: tuple[dict, ...] = Field(description="Clone / split / prune counts per densification.")
 
 
+class RefineStats(BaseModel):
+    model_config = _FROZEN
+    strategic: bool = Field(description="True: the prior supervises only M_refine; False: every pixel (ablation).")
+    num_prior_views: int = Field(ge=0, description="Trajectory views supervised by the refined prior videos.")
+    invisible_fraction: float = Field(ge=0, le=1, description="Pixels the warp left empty, over all prior views.")
+    unreliable_fraction: float = Field(ge=0, le=1, description="Pixels with SSIM(render, warp) below epsilon.")
+    supervised_fraction: float = Field(ge=0, le=1, description="Pixels the prior supervises (M_refine).")
+
+
 class GaussianSceneArtifact(BaseModel):
     """A fitted 4D Gaussian scene: the checkpoint, its loss curves and statistics."""
 
@@ -33,6 +42,26 @@ class GaussianSceneArtifact(BaseModel):
     losses: ArtifactRef = Field(description="JSON {steps, losses: {term: [...]}} of the optimisation.")
     figures: dict[str, ArtifactRef] = Field(description="PNG figures: loss_curve.")
     stats: FitStats
+    refine: RefineStats | None = Field(None, description="Strategic supervision (the refine stage only).")
 
     def refs(self) -> list[ArtifactRef]:
         return [self.checkpoint, self.losses, *self.figures.values()]
+
+
+class RenderArtifact(BaseModel):
+    """Renders of the 4D scene: evaluation views, trajectory videos, exports and speed."""
+
+    model_config = _FROZEN
+    schema_version: Literal[1] = 1
+    predictions: dict[str, dict[str, ArtifactRef]] = Field(
+        description="Method (fit, refined) -> split -> npy uint8 [N, H, W, 3] of the evaluation views.")
+    trajectory_videos: tuple[ArtifactRef, ...] = Field(description="MP4 of each trajectory, refined scene.")
+    splat_ply: ArtifactRef = Field(description="3DGS PLY of the refined scene at the canonical frame.")
+    motion: ArtifactRef = Field(description="NPZ: the whole scene (canonical Gaussians, motion bases, logits).")
+    frame_plys: dict[str, ArtifactRef] = Field(description="3DGS PLY of the scene at chosen frames (frame index).")
+    render_fps: float = Field(ge=0, description="Frames per second rendering the evaluation views (no grad).")
+    seconds: float = Field(ge=0, description="Wall time of the stage.")
+
+    def refs(self) -> list[ArtifactRef]:
+        preds = [r for per_split in self.predictions.values() for r in per_split.values()]
+        return preds + list(self.trajectory_videos) + [self.splat_ply, self.motion, *self.frame_plys.values()]

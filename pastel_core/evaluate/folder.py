@@ -55,13 +55,12 @@ def evaluate_folder(pred_dir: Path, scene: SceneArtifact, split: str, cfg: Evalu
     pred = read_predictions(pred_dir, s.num_frames, s.width, s.height)
     protocol = get_protocol(cfg.protocol)
     model, reason = lpips_or_reason(cfg)
+    method = Path(pred_dir).name
     score: SplitScore = score_split(
-        split, pred, store.get_array(s.rgb), s.item_ids, s.time_ids, s.camera_ids, protocol,
+        method, split, pred, store.get_array(s.rgb), s.item_ids, s.time_ids, s.camera_ids, protocol,
         None if s.covisible is None else store.get_array(s.covisible),
         None if s.unseen is None else store.get_array(s.unseen), model, cfg, store)
-    method = Path(pred_dir).name
     return {"protocol": protocol.name, "protocol_description": protocol.description, "split": split,
             "scene": scene.source.name, "method": method, "width": s.width, "height": s.height,
             "frames": [{"item_id": f.item_id, **f.metrics} for f in score.frames], "mean": score.mean,
-            "lpips_unavailable": reason, "table_markdown": metric_table(scene.source.name, method, protocol,
-                                                                          [score], reason)}
+            "lpips_unavailable": reason, "table_markdown": metric_table(scene.source.name, protocol, [score], reason)}

@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.evaluate import EvaluationArtifact, FrameScore, SplitScore
+from pastel_core.artifacts.gaussians import RenderArtifact
 from pastel_core.artifacts.models import MediaType, SceneArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, load_lpips
@@ -57,8 +58,8 @@ def lpips_or_reason(cfg: EvaluateConfig) -> tuple[AlexLpips | None, str | None]:
         return None, str(err)
 
 
-def score_split(name: str, pred: np.ndarray, gt: np.ndarray, item_ids, time_ids, camera_ids, protocol: Protocol,
-                covisible: np.ndarray | None, unseen: np.ndarray | None, model: AlexLpips | None,
+def score_split(method: str, name: str, pred: np.ndarray, gt: np.ndarray, item_ids, time_ids, camera_ids,
+                protocol: Protocol, covisible: np.ndarray | None, unseen: np.ndarray | None, model: AlexLpips | None,
                 cfg: EvaluateConfig, store: ArtifactStore) -> SplitScore:
     frames = []
     for i, item in enumerate(item_ids):
@@ -67,33 +68,46 @@ def score_split(name: str, pred: np.ndarray, gt: np.ndarray, item_ids, time_ids,
         png = store.put_bytes(error_map_png(pred[i], gt[i], cfg.error_map_max), MediaType.PNG, f"error map {item}")
         frames.append(FrameScore(item_id=item, time_id=time_ids[i], camera_id=camera_ids[i], metrics=metrics,
                                  error_map=png))
-    return SplitScore(split=name, width=gt.shape[2], height=gt.shape[1], frames=tuple(frames),
+    return SplitScore(method=method, split=name, width=gt.shape[2], height=gt.shape[1], frames=tuple(frames),
                       mean=mean_metrics([f.metrics for f in frames]),
                       predictions=store.put_array(pred, f"{name} predictions uint8 [N, H, W, 3]"))
 
 
-def evaluate_stage(scene: SceneArtifact, panorama: PanoramaArtifact, cfg: EvaluateConfig, expand: ExpandConfig,
-                   prior: PriorConfig, store: ArtifactStore) -> EvaluationArtifact:
+PASTEL, FIT_ONLY = "pastel", "4DGS fit only (no prior)"
+
+
+def evaluate_stage(scene: SceneArtifact, panorama: PanoramaArtifact, rendered: RenderArtifact | None,
+                   cfg: EvaluateConfig, expand: ExpandConfig, prior: PriorConfig,
+                   store: ArtifactStore) -> EvaluationArtifact:
+    """Scores the 4D scene's renders (refined: ``pastel``; fitted only: the no-prior baseline) where they
+    exist, and the warp + prior predictions."""
     start = time.perf_counter()
     protocol = get_protocol(cfg.protocol)
     model, reason = lpips_or_reason(cfg)
-    predictions = predict_splits(scene, panorama, cfg.splits, expand, prior, store)
+    methods: dict[str, dict[str, np.ndarray]] = {}
+    if rendered is not None:
+        for key, label in (("refined", PASTEL), ("fit", FIT_ONLY)):
+            methods[label] = {n: store.get_array(r) for n, r in rendered.predictions.get(key, {}).items()}
+    warp_label = f"warp + {prior.backend} prior"
+    methods[warp_label] = {n: refined for n, (_, refined) in predict_splits(scene, panorama, cfg.splits, expand,
+                                                                            prior, store).items()}
     scores = []
-    for name, (_, refined) in predictions.items():
-        split = scene.splits[name]
-        if split.rgb is None:
-            continue
-        scores.append(score_split(
-            name, refined, store.get_array(split.rgb), split.item_ids, split.time_ids, split.camera_ids, protocol,
-            None if split.covisible is None else store.get_array(split.covisible),
-            None if split.unseen is None else store.get_array(split.unseen), model, cfg, store))
-    method = f"warp + {prior.backend} prior"
-    val = next((s for s in scores if s.split == "val"), None)
+    for method, per_split in methods.items():
+        for name in cfg.splits:
+            split = scene.splits.get(name)
+            if name not in per_split or split is None or split.rgb is None:
+                continue
+            scores.append(score_split(
+                method, name, per_split[name], store.get_array(split.rgb), split.item_ids, split.time_ids,
+                split.camera_ids, protocol, None if split.covisible is None else store.get_array(split.covisible),
+                None if split.unseen is None else store.get_array(split.unseen), model, cfg, store))
+    primary = PASTEL if PASTEL in methods else warp_label
+    val = next((s for s in scores if s.split == "val" and s.method == primary), None)
     mean_ref = None
     if val is not None:
         payload = {k: val.mean.get(k) for k in DYCHECK_KEYS if k in val.mean}
         mean_ref = store.put_bytes(json.dumps(payload, indent=2).encode(), MediaType.JSON, "mean_metrics_dict.json")
-    return EvaluationArtifact(protocol=protocol.name, protocol_description=protocol.description, method=method,
+    return EvaluationArtifact(protocol=protocol.name, protocol_description=protocol.description, primary=primary,
                               splits=tuple(scores), mean_metrics=mean_ref, lpips_unavailable=reason,
-                              table_markdown=metric_table(scene.source.name, method, protocol, scores, reason),
+                              table_markdown=metric_table(scene.source.name, protocol, scores, reason),
                               seconds=time.perf_counter() - start)

@@ -15,17 +15,18 @@ def _cell(value: float | None, key: str) -> str:
     return f"{value:.2f}" if "psnr" in key else f"{value:.3f}"
 
 
-def metric_table(scene: str, method: str, protocol: Protocol, scores: list[SplitScore], lpips_reason: str | None,
-                 ) -> str:
+def metric_table(scene: str, protocol: Protocol, scores: list[SplitScore], lpips_reason: str | None) -> str:
+    """One table per split, one row per method, columns as in the paper's Table 1."""
     lines = [f"### {scene}: protocol `{protocol.name}` ({protocol.description})", ""]
     if not scores:
         return "\n".join(lines + ["No evaluation views: the scene has no val or beyond split with images."])
-    for score in scores:
-        columns = [c for c in _COLUMNS.get(score.split, _COLUMNS["val"]) if c[1] in score.mean]
-        lines += [f"**{score.split}** ({len(score.frames)} frames, {score.width}x{score.height})", "",
-                  "| Method | " + " | ".join(c[0] for c in columns) + " |",
-                  "|---|" + "---|" * len(columns),
-                  f"| {method} | " + " | ".join(_cell(score.mean.get(k), k) for _, k in columns) + " |", ""]
+    for split in dict.fromkeys(s.split for s in scores):
+        rows = [s for s in scores if s.split == split]
+        columns = [c for c in _COLUMNS.get(split, _COLUMNS["val"]) if c[1] in rows[0].mean]
+        lines += [f"**{split}** ({len(rows[0].frames)} frames, {rows[0].width}x{rows[0].height})", "",
+                  "| Method | " + " | ".join(c[0] for c in columns) + " |", "|---|" + "---|" * len(columns)]
+        lines += [f"| {s.method} | " + " | ".join(_cell(s.mean.get(k), k) for _, k in columns) + " |" for s in rows]
+        lines.append("")
     lines.append("PSNR in dB and SSIM: higher is better; LPIPS: lower is better.")
     if lpips_reason:
         lines.append(f"LPIPS unavailable: {lpips_reason}")

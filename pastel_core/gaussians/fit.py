@@ -71,6 +71,7 @@ class View:
     depth_m: Tensor | None = None  # [H, W], 0 = invalid
     dynamic_mask: Tensor | None = None  # [H, W] bool
     rgb_mask: Tensor | None = None  # [H, W] bool: where the colour loss applies (None = everywhere)
+    rgb_weight: float = 1.0  # weight of this view's colour term (the refinement's prior views)
 
 
 @dataclass
@@ -117,8 +118,8 @@ def rgb_loss(render: Tensor, target: Tensor, ssim_weight: float, mask: Tensor | 
     return (1 - ssim_weight) * l1 + ssim_weight * (1 - ssim)
 
 
-def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int, height: int,
-              mask_rgb: bool = False) -> tuple[Tensor, dict[str, float], Rasterized]:
+def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int,
+              height: int) -> tuple[Tensor, dict[str, float], Rasterized]:
     g = scene.at_time(view.t)
     dynamic_flag = torch.zeros(len(g.means), 1)
     dynamic_flag[g.num_static:] = 1.0
@@ -128,7 +129,8 @@ def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int, heig
     if out.means2d.requires_grad:
         out.means2d.retain_grad()
     rgb, dyn_alpha, depth = out.rgb[0, ..., :3], out.rgb[0, ..., 3], out.depth[0]
-    terms = {"rgb": rgb_loss(rgb, view.rgb, cfg.ssim_weight, view.rgb_mask if mask_rgb else None)}
+    key = "rgb" if view.rgb_mask is None else "refine"
+    terms = {key: view.rgb_weight * rgb_loss(rgb, view.rgb, cfg.ssim_weight, view.rgb_mask)}
     if view.depth_m is not None and cfg.depth_weight > 0:
         valid = view.depth_m > 0
         if bool(valid.any()):
@@ -142,22 +144,37 @@ def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int, heig
     return total, {k: float(v.detach()) for k, v in terms.items()}, out
 
 
+Sampler = Callable[[int], int]
+
+
+def epoch_sampler(num_views: int, generator: torch.Generator) -> Sampler:
+    """View indices in a fresh random permutation per epoch."""
+    order: list[int] = []
+
+    def sample(_step: int) -> int:
+        if not order:
+            order.extend(torch.randperm(num_views, generator=generator).tolist())
+        return order.pop()
+
+    return sample
+
+
 def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int, cfg: FitConfig, width: int,
              height: int, steps: int, extent: float, densify: bool, log: FitLog,
-             progress: Callable[[int, int, dict], None] | None = None, start_step: int = 0) -> GaussianScene:
-    """``steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i)."""
+             progress: Callable[[int, int, dict], None] | None = None, start_step: int = 0,
+             sampler: Sampler | None = None) -> GaussianScene:
+    """``steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i), in the order of
+    ``sampler(step)`` (default: one random permutation per epoch)."""
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     optimizer = make_optimizer(scene, cfg, extent)
     dcfg = DensifyConfig(cfg.grad_threshold, cfg.dense_fraction, cfg.min_opacity, cfg.max_gaussians)
     stats = GradStats.zeros(len(scene.static) + len(scene.dynamic))
-    order: list[int] = []
+    sampler = sampler or epoch_sampler(num_views, gen)
     for step in range(start_step, start_step + steps):
-        if not order:
-            order = torch.randperm(num_views, generator=gen).tolist()
-        view = views(order.pop())
+        view = views(sampler(step))
         optimizer.zero_grad(set_to_none=True)
-        loss, terms, out = view_loss(scene, view, cfg, width, height, mask_rgb=view.rgb_mask is not None)
+        loss, terms, out = view_loss(scene, view, cfg, width, height)
         loss.backward()
         optimizer.step()
         log.record(step, {"total": float(loss.detach()), **terms})

@@ -32,9 +32,10 @@ def ingested(tiny_scene, tmp_path_factory):
 def test_the_stage_scores_val_and_beyond(ingested):
     scene, store = ingested
     pano = build_panorama_stage(scene, PanoramaConfig(), store)
-    result = evaluate_stage(scene, pano, EvaluateConfig(), ExpandConfig(), PriorConfig(), store)
+    result = evaluate_stage(scene, pano, None, EvaluateConfig(), ExpandConfig(), PriorConfig(), store)
     val, beyond = result.splits
     assert (val.split, beyond.split) == ("val", "beyond") and result.protocol == "dycheck"
+    assert val.method == result.primary == "warp + panorama prior"  # no 4D scene renders given
     assert len(val.frames) == scene.splits["val"].num_frames
     pred, gt = store.get_array(val.predictions), store.get_array(scene.splits["val"].rgb)
     covisible = store.get_array(scene.splits["val"].covisible)

@@ -31,7 +31,8 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     assert first.status == "completed"
     assert [(s.name, s.status.value) for s in first.stages] == [
         ("ingest", "completed"), ("panorama", "completed"), ("trajectory", "completed"), ("expand", "completed"),
-        ("prior", "completed"), ("fit", "completed"), ("evaluate", "completed")]
+        ("prior", "completed"), ("fit", "completed"), ("refine", "completed"), ("render", "completed"),
+        ("evaluate", "completed")]
     for name in ("panorama", "coverage", "top_view"):
         assert (out1 / "figures" / f"trajectory-{name}.png").stat().st_size > 1000
     assert (out1 / "figures" / "fit-loss_curve.png").stat().st_size > 1000
@@ -44,29 +45,31 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     expanded = ExpandArtifact.model_validate_json((out1 / "stages" / "expand.json").read_text())
     assert len(expanded.trajectories) == 8 and all(store.is_intact(r) for r in expanded.refs())
     scores = EvaluationArtifact.model_validate_json((out1 / "stages" / "evaluate.json").read_text())
-    assert [s.split for s in scores.splits] == ["val", "beyond"] and all(store.is_intact(r) for r in scores.refs())
+    assert [(s.method, s.split) for s in scores.splits][:2] == [("pastel", "val"), ("pastel", "beyond")]
+    assert {s.method for s in scores.splits} == {"pastel", "4DGS fit only (no prior)", "warp + panorama prior"}
+    assert all(store.is_intact(r) for r in scores.refs())
     assert set(json.loads((out1 / "mean_metrics_dict.json").read_text())) == {"psnr", "ssim", "lpips", "mpsnr",
                                                                              "mssim", "mlpips"}
-    assert "| warp + panorama prior |" in (out1 / "metrics.md").read_text()
-    assert len(list((out1 / "error_maps" / "beyond").glob("*.png"))) == len(scores.splits[1].frames)
+    assert "| pastel |" in (out1 / "metrics.md").read_text()
+    assert len(list((out1 / "error_maps" / "pastel" / "beyond").glob("*.png"))) == len(scores.splits[1].frames)
 
     second, _ = run(tiny_scene_copy, "run2")
     assert all(s.cache_hit for s in second.stages)
-    assert [s.status.value for s in second.stages] == ["cached"] * 7
+    assert [s.status.value for s in second.stages] == ["cached"] * 9
 
     # A damaged store object is detected and the stage recomputed.
     damaged = store.path_of(manifest.splits["train"].depth_m)
     os.chmod(damaged, 0o644)
     damaged.unlink()
     third, _ = run(tiny_scene_copy, "run3")
-    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 6
+    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 8
     assert store.is_intact(manifest.splits["train"].depth_m)
 
     # Editing the scene changes its fingerprint: no stale cache hit.
     (tiny_scene_copy / "extra.json").write_text(
         (tiny_scene_copy / "extra.json").read_text().replace('"fps": 30.0', '"fps": 24.0'))
     fourth, out4 = run(tiny_scene_copy, "run4")
-    assert [s.status.value for s in fourth.stages] == ["completed"] * 7
+    assert [s.status.value for s in fourth.stages] == ["completed"] * 9
     assert SceneArtifact.model_validate_json((out4 / "stages" / "ingest.json").read_text()).fps == 24.0
 
 

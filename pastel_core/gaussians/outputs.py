@@ -1,0 +1,101 @@
+"""Stage 6c, ``render``: the 4D scene's outputs.
+
+* The evaluation views (val, and the synthetic ``beyond`` views) rendered at
+  their times, by the fitted scene and by the refined one, in the layout the
+  evaluator reads (uint8 [N, H, W, 3], split order); the time of a view is
+  that of the nearest training frame.
+* Every trajectory rendered to an MP4, for people to watch.
+* Rendering speed (evaluation views, no gradients).
+* Exports: the scene at its canonical frame (and at chosen frames) as the
+  standard 3DGS PLY, and the whole dynamic scene (canonical Gaussians, motion
+  bases and coefficients) as an NPZ.
+"""
+
+import time
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from pastel_core.artifacts.gaussians import GaussianSceneArtifact, RenderArtifact
+from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
+from pastel_core.artifacts.trajectory import TrajectoryArtifact
+from pastel_core.fileio.splat_ply import write_splat_ply
+from pastel_core.fileio.store import ArtifactStore
+from pastel_core.fileio.video import write_mp4
+from pastel_core.gaussians.model import GaussianScene
+from pastel_core.gaussians.stage import load_scene, save_scene
+
+
+class RenderConfig(BaseModel):
+    """Renders and exports of the 4D scene."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    splits: tuple[str, ...] = Field(("val", "beyond"), description="Evaluation splits to render, where present.")
+    export_frames: tuple[int, ...] = Field((), description="Training frames to export as 3DGS PLY, besides the "
+                                                           "canonical one.")
+    video_fps: float = Field(10.0, gt=0, description="Frame rate of the trajectory MP4s.")
+
+
+def nearest_time(train_times: tuple[int, ...], t: int) -> int:
+    return int(np.argmin(np.abs(np.asarray(train_times) - t)))
+
+
+def render_split(model: GaussianScene, split: SplitArtifact, train_times: tuple[int, ...],
+                 store: ArtifactStore) -> np.ndarray:
+    cams = torch.from_numpy(store.get_array(split.cam_from_world)).float()
+    Ks = torch.from_numpy(store.get_array(split.intrinsics)).float()
+    out = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
+    with torch.no_grad():
+        for i, t in enumerate(split.time_ids):
+            rgb = model.render(nearest_time(train_times, t), cams[i][None], Ks[i][None], split.width, split.height)
+            out[i] = np.round(rgb.rgb[0].clamp(0, 1).numpy() * 255).astype(np.uint8)
+    return out
+
+
+def splat_ply_at(model: GaussianScene, t: int, store: ArtifactStore, meaning: str) -> ArtifactRef:
+    with torch.no_grad():
+        g = model.at_time(t)
+        arrays = (g.means.numpy(), g.quats.numpy(), np.log(g.scales.numpy()),
+                  np.log(g.opacities.numpy()) - np.log1p(-g.opacities.numpy()), g.colors.numpy())
+    return store.put_file(MediaType.PLY, lambda p: write_splat_ply(p, *arrays), meaning)
+
+
+def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: GaussianSceneArtifact,
+                 plan: TrajectoryArtifact, cfg: RenderConfig, store: ArtifactStore) -> RenderArtifact:
+    start = time.perf_counter()
+    train_times = scene.splits["train"].time_ids
+    models = {"fit": load_scene(fitted.checkpoint, store), "refined": load_scene(refined.checkpoint, store)}
+    predictions: dict[str, dict[str, ArtifactRef]] = {}
+    rendered, render_seconds = 0, 0.0
+    for method, model in models.items():
+        predictions[method] = {}
+        for name in cfg.splits:
+            split = scene.splits.get(name)
+            if split is None or name == "train":
+                continue
+            t0 = time.perf_counter()
+            images = render_split(model, split, train_times, store)
+            if method == "refined":
+                render_seconds += time.perf_counter() - t0
+                rendered += len(images)
+            predictions[method][name] = store.put_array(images, f"{method} renders of {name} uint8 [N, H, W, 3]")
+    final = models["refined"]
+    videos = []
+    with torch.no_grad():
+        for record in plan.trajectories:
+            cams = torch.from_numpy(store.get_array(record.cam_from_world)).float()
+            Ks = torch.from_numpy(store.get_array(record.intrinsics)).float()
+            frames = np.stack([np.round(final.render(t, cams[i][None], Ks[i][None], record.width_px,
+                                                     record.height_px).rgb[0].clamp(0, 1).numpy() * 255)
+                               .astype(np.uint8) for i, t in enumerate(record.source_frames)])
+            videos.append(store.put_file(MediaType.MP4, lambda p, v=frames: write_mp4(p, v, cfg.video_fps),
+                                         f"trajectory {record.index} rendered"))
+    canonical = final.bases.canonical_t
+    frame_plys = {str(t): splat_ply_at(final, t, store, f"3DGS PLY at frame {t}")
+                  for t in cfg.export_frames if 0 <= t < final.num_frames}
+    return RenderArtifact(predictions=predictions, trajectory_videos=tuple(videos),
+                          splat_ply=splat_ply_at(final, canonical, store, f"3DGS PLY at canonical frame {canonical}"),
+                          motion=save_scene(final, store, "4D Gaussian scene (canonical + motion)"),
+                          frame_plys=frame_plys, render_fps=rendered / max(render_seconds, 1e-9),
+                          seconds=time.perf_counter() - start)

@@ -1,0 +1,22 @@
+"""Stage 6b, refine: strategic supervision of the 4D Gaussians by the refined prior videos."""
+
+from prefect import task
+
+from pastel_core.artifacts.expand import ExpandArtifact
+from pastel_core.artifacts.gaussians import GaussianSceneArtifact
+from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.artifacts.prior import PriorArtifact
+from pastel_core.artifacts.trajectory import TrajectoryArtifact
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.gaussians.fit import FitConfig
+from pastel_core.gaussians.refine import RefineConfig, refine_stage
+from tasks.caching import stage_cache_policy
+from tasks.progress import StageProgress
+
+
+@task(name="refine", cache_policy=stage_cache_policy("refine"), persist_result=True, result_serializer="json")
+def refine(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: TrajectoryArtifact, expanded: ExpandArtifact,
+           refined: PriorArtifact, fit_cfg: FitConfig, cfg: RefineConfig, store: StoreSpec) -> GaussianSceneArtifact:
+    """The refined checkpoint, its loss curves and the mask statistics."""
+    return refine_stage(scene, fitted, plan, expanded, refined, fit_cfg, cfg, ArtifactStore(store),
+                        StageProgress("refine", scene.source.name))

@@ -28,6 +28,7 @@ class RefineStats(BaseModel):
     model_config = _FROZEN
     strategic: bool = Field(description="True: the prior supervises only M_refine; False: every pixel (ablation).")
     num_prior_views: int = Field(ge=0, description="Trajectory views supervised by the refined prior videos.")
+    num_seeded: int = Field(ge=0, description="Static Gaussians seeded at invisible pixels from the prior videos.")
     invisible_fraction: float = Field(ge=0, le=1, description="Pixels the warp left empty, over all prior views.")
     unreliable_fraction: float = Field(ge=0, le=1, description="Pixels with SSIM(render, warp) below epsilon.")
     supervised_fraction: float = Field(ge=0, le=1, description="Pixels the prior supervises (M_refine).")

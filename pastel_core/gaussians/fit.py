@@ -13,10 +13,15 @@ Per step, one training frame t (a fixed-seed permutation per epoch):
 Adam with per-parameter learning rates (position ones scaled by the scene
 extent, as 3DGS does); adaptive density control (``densify.py``) every
 ``densify_every`` steps within ``[densify_from, densify_until)``. Seeds are
-fixed; on CPU the result is deterministic.
+fixed, and the loop runs under ``torch.use_deterministic_algorithms``: without
+it, with 2 threads, two runs of the demo fit differed from the second step on
+(a default CPU backward kernel, most likely the accumulating ``index_put_`` of
+the per-pair gathers, sums in a varying order); with it they are
+bit-identical, at no measurable cost (the raster benchmark step, side by side).
 """
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import kornia
@@ -159,12 +164,30 @@ def epoch_sampler(num_views: int, generator: torch.Generator) -> Sampler:
     return sample
 
 
+@contextlib.contextmanager
+def deterministic() -> Iterator[None]:
+    """``torch.use_deterministic_algorithms(True)`` inside, the caller's setting restored after."""
+    before = torch.are_deterministic_algorithms_enabled()
+    torch.use_deterministic_algorithms(True)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(before)
+
+
 def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int, cfg: FitConfig, width: int,
              height: int, steps: int, extent: float, densify: bool, log: FitLog,
              progress: Callable[[int, int, dict], None] | None = None, start_step: int = 0,
              sampler: Sampler | None = None) -> GaussianScene:
     """``steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i), in the order of
     ``sampler(step)`` (default: one random permutation per epoch)."""
+    with deterministic():
+        return _optimise(scene, views, num_views, cfg, width, height, steps, extent, densify, log, progress,
+                         start_step, sampler)
+
+
+def _optimise(scene, views, num_views, cfg, width, height, steps, extent, densify, log, progress, start_step,
+              sampler) -> GaussianScene:
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     optimizer = make_optimizer(scene, cfg, extent)

@@ -15,10 +15,18 @@ refined)``, the refined prior video as the target, so the prior only ever
 supervises invisible or unreliable pixels. ``strategic=False`` is the
 ablation in which the prior supervises every pixel. Every ``prior_every``-th
 step is a trajectory view (the others are input frames).
+
+Seeding: where the warp is blind there are no Gaussians to supervise, so
+before training, static Gaussians are added at the invisible pixels of every
+``seed_every``-th trajectory step (on a ``seed_stride`` grid), coloured by the
+refined prior video and placed at the depth of the nearest warped pixel (the
+unseen surface continues the seen one next to it); at most
+``max_seed_gaussians``, a fixed-seed subset.
 """
 
 import time
 
+import cv2
 import kornia
 import numpy as np
 import torch
@@ -29,9 +37,11 @@ from pastel_core.artifacts.gaussians import FitStats, GaussianSceneArtifact, Ref
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
+from pastel_core.expand.warp import SplatPoints
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
-from pastel_core.gaussians.model import GaussianScene
+from pastel_core.gaussians.init import gaussians_from_points
+from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet
 from pastel_core.gaussians.stage import Progress, TrainingViews, load_scene, save_log, save_scene, train_psnr
 
 
@@ -44,7 +54,11 @@ class RefineConfig(BaseModel):
     unreliable_ssim: float = Field(0.3, ge=-1, le=1, description="epsilon: SSIM below this is unreliable.")
     prior_weight: float = Field(1.0, ge=0, description="Weight of L_refine against the input-frame losses.")
     prior_every: int = Field(2, ge=1, description="Every n-th step is a trajectory view.")
-    seed: int = Field(1, description="Seed of the view order.")
+    seed: int = Field(1, description="Seed of the view order and of the seed subset.")
+    seed_every: int = Field(4, ge=1, description="Seed Gaussians from every n-th step of each trajectory.")
+    seed_stride: int = Field(2, ge=1, description="Pixel grid of the seeds.")
+    max_seed_gaussians: int = Field(20000, ge=0, description="At most this many seeded Gaussians.")
+    seed_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of the seeds.")
 
 
 def refine_masks(model: GaussianScene, cams: np.ndarray, Ks: np.ndarray, times: tuple[int, ...], warped: np.ndarray,
@@ -62,12 +76,44 @@ def refine_masks(model: GaussianScene, cams: np.ndarray, Ks: np.ndarray, times: 
     return ~valid, unreliable
 
 
+def seed_points(invisible: np.ndarray, depth_m: np.ndarray, rgb: np.ndarray, cam_from_world: np.ndarray,
+                K: np.ndarray, stride: int) -> SplatPoints:
+    """World points at the invisible pixels of one view, at the depth of the nearest warped pixel."""
+    valid = depth_m > 0
+    if not valid.any() or not invisible.any():
+        return SplatPoints(torch.zeros(0, 3), torch.zeros(0, 3, dtype=torch.uint8), torch.zeros(0))
+    # Labels of the nearest zero pixel: the valid ones are the zeros of the input.
+    _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    lookup = np.zeros(labels.max() + 1, np.float32)
+    lookup[labels[valid]] = depth_m[valid]
+    filled = lookup[labels]
+    grid = np.zeros_like(invisible)
+    grid[::stride, ::stride] = True
+    v, u = np.nonzero(invisible & grid)
+    z = filled[v, u].astype(np.float64)
+    rays = np.linalg.inv(K) @ np.stack([u, v, np.ones_like(u)]).astype(np.float64)
+    points_in_cam = rays * z
+    world_from_cam = np.linalg.inv(cam_from_world)
+    points = (world_from_cam[:3, :3] @ points_in_cam + world_from_cam[:3, 3:]).T
+    spacing = z * stride / K[0, 0]
+    return SplatPoints(torch.from_numpy(points).float(), torch.from_numpy(rgb[v, u].copy()),
+                       torch.from_numpy(spacing).float())
+
+
+def add_static(model: GaussianScene, seeds: GaussianSet) -> None:
+    s = model.static
+    model.static = GaussianSet(*(torch.cat([getattr(s, n).detach(), getattr(seeds, n).detach()])
+                                 for n in PARAM_NAMES))
+
+
 def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: TrajectoryArtifact,
                  expanded: ExpandArtifact, refined: PriorArtifact, fit_cfg: FitConfig, cfg: RefineConfig,
                  store: ArtifactStore, progress: Progress | None = None) -> GaussianSceneArtifact:
     model = load_scene(fitted.checkpoint, store)
     train = TrainingViews(scene, store)
     prior_views: list[View] = []
+    seeds: list[SplatPoints] = []
     invisible_px = unreliable_px = union_px = total_px = 0
     width = height = 0
     for record, warped, video in zip(plan.trajectories, expanded.trajectories, refined.trajectories, strict=True):
@@ -80,6 +126,9 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
         invisible_px, unreliable_px = invisible_px + int(invisible.sum()), unreliable_px + int(unreliable.sum())
         union_px, total_px = union_px + int(mask.sum()), total_px + mask.size
         target = store.get_array(video.rgb)
+        depth = store.get_array(warped.depth_m)
+        seeds += [seed_points(invisible[i], depth[i], target[i], cams[i], Ks[i], cfg.seed_stride)
+                  for i in range(len(cams)) if i % cfg.seed_every == 0 or i == len(cams) - 1]
         for i, t in enumerate(record.source_frames):
             prior_views.append(View(t=t, cam_from_world=torch.from_numpy(cams[i]).float(),
                                     K=torch.from_numpy(Ks[i]).float(),
@@ -90,6 +139,14 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
                          f"{train.split.width}x{train.split.height}")
     num_train = len(train)
     gen = torch.Generator().manual_seed(cfg.seed)
+    seeded = SplatPoints.concat(seeds) if seeds else None
+    num_seeds = 0
+    if seeded is not None and len(seeded.points_in_world) and cfg.max_seed_gaussians:
+        if len(seeded.points_in_world) > cfg.max_seed_gaussians:
+            keep = torch.randperm(len(seeded.points_in_world), generator=gen)[:cfg.max_seed_gaussians].sort().values
+            seeded = SplatPoints(seeded.points_in_world[keep], seeded.rgb[keep], seeded.spacing_m[keep])
+        num_seeds = len(seeded.points_in_world)
+        add_static(model, gaussians_from_points(seeded, cfg.seed_opacity))
 
     def sampler(step: int) -> int:
         if prior_views and step % cfg.prior_every == cfg.prior_every - 1:
@@ -109,7 +166,7 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
         num_static=len(model.static), num_dynamic=len(model.dynamic), num_bases=model.bases.num_bases,
         canonical_t=model.bases.canonical_t, initial_train_psnr=initial, final_train_psnr=train_psnr(model, train),
         final_losses={k: float(np.mean(v[-20:])) for k, v in log.losses.items()}, densify_events=())
-    refine_stats = RefineStats(strategic=cfg.strategic, num_prior_views=len(prior_views),
+    refine_stats = RefineStats(strategic=cfg.strategic, num_prior_views=len(prior_views), num_seeded=num_seeds,
                                invisible_fraction=invisible_px / max(total_px, 1),
                                unreliable_fraction=unreliable_px / max(total_px, 1),
                                supervised_fraction=union_px / max(total_px, 1))

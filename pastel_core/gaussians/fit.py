@@ -50,6 +50,8 @@ class FitConfig(BaseModel):
     lr_colors: float = Field(2e-2, gt=0, description="Colour-logit learning rate.")
     lr_motion_logits: float = Field(1e-2, gt=0, description="Motion-coefficient learning rate.")
     lr_bases: float = Field(2e-3, gt=0, description="Motion-basis learning rate (translations x extent).")
+    lr_position_final: float = Field(0.1, gt=0, le=1, description="Positions' learning rate at the last step, as a "
+                                                                   "fraction of the first (exponential decay, 3DGS).")
     ssim_weight: float = Field(0.2, ge=0, le=1, description="Weight of (1 - SSIM) in the colour loss.")
     depth_weight: float = Field(0.5, ge=0, description="Weight of the depth term.")
     mask_weight: float = Field(0.5, ge=0, description="Weight of the dynamic-mask term.")
@@ -101,14 +103,14 @@ def scene_extent(scene: GaussianScene, cams: Tensor) -> float:
 def make_optimizer(scene: GaussianScene, cfg: FitConfig, extent: float) -> torch.optim.Adam:
     groups = []
     for gset in (scene.static, scene.dynamic):
-        groups += [{"params": [gset.means], "lr": cfg.lr_means * extent},
+        groups += [{"params": [gset.means], "lr": cfg.lr_means * extent, "position": True},
                    {"params": [gset.quats], "lr": cfg.lr_quats},
                    {"params": [gset.log_scales], "lr": cfg.lr_scales},
                    {"params": [gset.opacity_logits], "lr": cfg.lr_opacity},
                    {"params": [gset.color_logits], "lr": cfg.lr_colors}]
     groups += [{"params": [scene.motion_logits], "lr": cfg.lr_motion_logits},
                {"params": [scene.bases.rot6d], "lr": cfg.lr_bases},
-               {"params": [scene.bases.transl], "lr": cfg.lr_bases * extent}]
+               {"params": [scene.bases.transl], "lr": cfg.lr_bases * extent, "position": True}]
     return torch.optim.Adam(groups, eps=1e-15)
 
 
@@ -194,7 +196,13 @@ def _optimise(scene, views, num_views, cfg, width, height, steps, extent, densif
     dcfg = DensifyConfig(cfg.grad_threshold, cfg.dense_fraction, cfg.min_opacity, cfg.max_gaussians)
     stats = GradStats.zeros(len(scene.static) + len(scene.dynamic))
     sampler = sampler or epoch_sampler(num_views, gen)
+    for group in optimizer.param_groups:
+        group["initial_lr"] = group["lr"]
     for step in range(start_step, start_step + steps):
+        decay = cfg.lr_position_final ** ((step - start_step) / max(steps - 1, 1))
+        for group in optimizer.param_groups:
+            if group.get("position"):
+                group["lr"] = group["initial_lr"] * decay
         view = views(sampler(step))
         optimizer.zero_grad(set_to_none=True)
         loss, terms, out = view_loss(scene, view, cfg, width, height)

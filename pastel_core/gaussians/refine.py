@@ -19,8 +19,8 @@ step is a trajectory view (the others are input frames).
 Seeding: where the warp is blind there are no Gaussians to supervise, so
 before training, static Gaussians are added at the invisible pixels of every
 ``seed_every``-th trajectory step (on a ``seed_stride`` grid), coloured by the
-refined prior video and placed at the depth of the nearest warped pixel (the
-unseen surface continues the seen one next to it); at most
+refined prior video and placed at the far depth of the hole's border (a
+disocclusion's hidden surface lies behind the occluder); at most
 ``max_seed_gaussians``, a fixed-seed subset.
 """
 
@@ -55,6 +55,8 @@ class RefineConfig(BaseModel):
     prior_weight: float = Field(1.0, ge=0, description="Weight of L_refine against the input-frame losses.")
     prior_every: int = Field(2, ge=1, description="Every n-th step is a trajectory view.")
     seed: int = Field(1, description="Seed of the view order and of the seed subset.")
+    lr_scale: float = Field(0.3, gt=0, description="The fit's learning rates are scaled by this (a fresh Adam "
+                                                   "would otherwise shake the converged fit).")
     seed_every: int = Field(4, ge=1, description="Seed Gaussians from every n-th step of each trajectory.")
     seed_stride: int = Field(2, ge=1, description="Pixel grid of the seeds.")
     max_seed_gaussians: int = Field(20000, ge=0, description="At most this many seeded Gaussians.")
@@ -76,18 +78,32 @@ def refine_masks(model: GaussianScene, cams: np.ndarray, Ks: np.ndarray, times: 
     return ~valid, unreliable
 
 
+def fill_far(depth_m: np.ndarray, max_iterations: int = 256) -> np.ndarray:
+    """Holes filled outwards from their border with the farthest neighbouring depth (3x3 max filter).
+
+    Holes in a warp are mostly disocclusions, whose hidden surface lies behind the occluder: the far
+    side of the border is the better guess, and seeds then do not float in front of the background.
+    """
+    depth = depth_m.astype(np.float32).copy()
+    kernel = np.ones((3, 3), np.uint8)
+    for _ in range(max_iterations):
+        holes = depth <= 0
+        if not holes.any():
+            break
+        grown = cv2.dilate(depth, kernel)
+        depth[holes] = grown[holes]
+    if (depth <= 0).any():
+        depth[depth <= 0] = float(np.median(depth_m[depth_m > 0]))
+    return depth
+
+
 def seed_points(invisible: np.ndarray, depth_m: np.ndarray, rgb: np.ndarray, cam_from_world: np.ndarray,
                 K: np.ndarray, stride: int) -> SplatPoints:
-    """World points at the invisible pixels of one view, at the depth of the nearest warped pixel."""
+    """World points at the invisible pixels of one view, at the far depth of the hole's border."""
     valid = depth_m > 0
     if not valid.any() or not invisible.any():
         return SplatPoints(torch.zeros(0, 3), torch.zeros(0, 3, dtype=torch.uint8), torch.zeros(0))
-    # Labels of the nearest zero pixel: the valid ones are the zeros of the input.
-    _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
-                                                labelType=cv2.DIST_LABEL_PIXEL)
-    lookup = np.zeros(labels.max() + 1, np.float32)
-    lookup[labels[valid]] = depth_m[valid]
-    filled = lookup[labels]
+    filled = fill_far(depth_m)
     grid = np.zeros_like(invisible)
     grid[::stride, ::stride] = True
     v, u = np.nonzero(invisible & grid)
@@ -157,7 +173,10 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
     log = FitLog()
     start = time.perf_counter()
     initial = train_psnr(model, train)
-    optimise(model, views, num_train + len(prior_views), fit_cfg, train.split.width, train.split.height, cfg.steps,
+    lrs = {k: getattr(fit_cfg, k) * cfg.lr_scale for k in type(fit_cfg).model_fields if k.startswith("lr_")
+           and k != "lr_position_final"}
+    optimise(model, views, num_train + len(prior_views), fit_cfg.model_copy(update=lrs), train.split.width,
+             train.split.height, cfg.steps,
              scene_extent(model, train.cams), False, log, progress, sampler=sampler)
     seconds = time.perf_counter() - start
     losses, figure = save_log(log, store, "refine")

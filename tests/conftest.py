@@ -51,6 +51,17 @@ def tiny_scene(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def tiny_ingested(tiny_scene, tmp_path_factory):
+    """(SceneArtifact, ArtifactStore) of the tiny scene ingested at factor 2, shared read-only."""
+    from pastel_core.fileio.store import ArtifactStore, StoreSpec
+    from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+    from pastel_core.scenes.source import describe_scene
+
+    store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("tiny-store")))
+    return ingest_scene(describe_scene(tiny_scene), IngestConfig(), store), store
+
+
 @pytest.fixture
 def tiny_scene_copy(tiny_scene, tmp_path) -> Path:
     """A private, writable copy of the tiny scene (for breaking it)."""

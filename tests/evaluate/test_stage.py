@@ -16,21 +16,12 @@ from pastel_core.evaluate.metrics import psnr, ssim
 from pastel_core.evaluate.stage import EvaluateConfig, evaluate_stage
 from pastel_core.expand.stage import ExpandConfig
 from pastel_core.fileio.images import read_png
-from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
 from pastel_core.prior.stage import PriorConfig
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
-from pastel_core.scenes.source import describe_scene
 
 
-@pytest.fixture(scope="module")
-def ingested(tiny_scene, tmp_path_factory):
-    store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("eval-store")))
-    return ingest_scene(describe_scene(tiny_scene), IngestConfig(), store), store
-
-
-def test_the_stage_scores_val_and_beyond(ingested):
-    scene, store = ingested
+def test_the_stage_scores_val_and_beyond(tiny_ingested):
+    scene, store = tiny_ingested
     pano = build_panorama_stage(scene, PanoramaConfig(), store)
     result = evaluate_stage(scene, pano, None, EvaluateConfig(), ExpandConfig(), PriorConfig(), store)
     val, beyond = result.splits
@@ -61,8 +52,8 @@ def _write_noisy(folder, gt, sigma=12.0, seed=0):
     return noisy
 
 
-def test_a_folder_of_predictions_is_scored_like_the_stage(ingested, tmp_path):
-    scene, store = ingested
+def test_a_folder_of_predictions_is_scored_like_the_stage(tiny_ingested, tmp_path):
+    scene, store = tiny_ingested
     gt = store.get_array(scene.splits["val"].rgb)
     noisy = _write_noisy(tmp_path / "method", gt)
     out = evaluate_folder(tmp_path / "method", scene, "val", EvaluateConfig(), store)
@@ -80,8 +71,8 @@ def test_a_folder_of_predictions_is_scored_like_the_stage(ingested, tmp_path):
         evaluate_folder(tmp_path / "method", scene, "val", EvaluateConfig(), store)
 
 
-def test_pastel_eval_cli(tiny_scene, ingested, tmp_path):
-    scene, store = ingested
+def test_pastel_eval_cli(tiny_scene, tiny_ingested, tmp_path):
+    scene, store = tiny_ingested
     _write_noisy(tmp_path / "preds", store.get_array(scene.splits["val"].rgb))
     result = subprocess.run([sys.executable, "-m", "flows.cli", "eval", str(tmp_path / "preds"), str(tiny_scene),
                              "--protocol", "dycheck", "--json", "--work", str(tmp_path / "work")],

@@ -2,24 +2,14 @@
 deterministic on CPU, and its checkpoint reads back."""
 
 import numpy as np
-import pytest
 
 from pastel_core.expand.stage import ExpandConfig
-from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.gaussians.fit import FitConfig
 from pastel_core.gaussians.stage import fit_stage, load_scene
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
-from pastel_core.scenes.source import describe_scene
 
 
-@pytest.fixture(scope="module")
-def ingested(tiny_scene, tmp_path_factory):
-    store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("fit-store")))
-    return ingest_scene(describe_scene(tiny_scene), IngestConfig(), store), store
-
-
-def test_fit_learns_the_frames_deterministically(ingested):
-    scene, store = ingested
+def test_fit_learns_the_frames_deterministically(tiny_ingested):
+    scene, store = tiny_ingested
     cfg = FitConfig(steps=150, densify_from=40, densify_every=50, densify_until=120)  # at steps 49 and 99
     calls = []
     first = fit_stage(scene, cfg, ExpandConfig(), store, progress=lambda done, total, terms: calls.append(done))

@@ -22,6 +22,10 @@ class StageInfo:
     version: int  # bump when outputs change for a reason the source digest cannot see
 
 
+# What every stage that loads or renders the 4D Gaussian scene runs.
+_GAUSSIANS = ("gaussians/__init__.py", "gaussians/model.py", "gaussians/motion.py", "gaussians/checkpoint.py",
+              "gaussians/rasterize", "fileio", "geometry", "artifacts", "errors.py")
+
 STAGES: dict[str, StageInfo] = {
     "ingest": StageInfo("ingest", ("scenes", "fileio", "geometry", "artifacts", "errors.py"), 1),
     "panorama": StageInfo("panorama", ("panorama", "fileio", "geometry", "artifacts", "errors.py"), 1),
@@ -29,12 +33,12 @@ STAGES: dict[str, StageInfo] = {
                                            "errors.py"), 1),
     "expand": StageInfo("expand", ("expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
     "prior": StageInfo("prior", ("prior", "expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
-    "fit": StageInfo("fit", ("gaussians", "expand", "evaluate", "viz", "fileio", "geometry", "artifacts",
-                             "errors.py"), 1),
-    "refine": StageInfo("refine", ("gaussians", "evaluate", "viz", "fileio", "geometry", "artifacts", "errors.py"),
-                        1),
-    "render": StageInfo("render", ("gaussians", "evaluate", "viz", "fileio", "geometry", "artifacts", "errors.py"),
-                        1),
+    "fit": StageInfo("fit", _GAUSSIANS + ("gaussians/stage.py", "gaussians/init.py", "gaussians/fit.py",
+                                          "gaussians/densify.py",
+                                          "expand", "evaluate/__init__.py", "evaluate/metrics.py", "viz"), 1),
+    "refine": StageInfo("refine", ("gaussians", "expand", "evaluate", "viz", "fileio", "geometry", "artifacts",
+                                   "errors.py"), 1),
+    "render": StageInfo("render", _GAUSSIANS + ("gaussians/outputs.py",), 1),
     "evaluate": StageInfo("evaluate", ("evaluate", "prior", "expand", "fileio", "geometry", "artifacts",
                                        "errors.py"), 2),
 }

@@ -1,6 +1,7 @@
 """Stage code versions: the part of every cache key that tracks pastel_core edits."""
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 
@@ -38,3 +39,29 @@ def test_unknown_entry_is_an_error(monkeypatch):
     monkeypatch.setitem(stages.STAGES, "bogus", stages.StageInfo("bogus", ("no_such_package",), 1))
     with pytest.raises(KeyError, match="no_such_package"):
         stages.stage_code_version("bogus")
+
+
+STAGE_MODULES = {"ingest": "pastel_core.scenes.ingest", "panorama": "pastel_core.panorama.stage",
+                 "trajectory": "pastel_core.trajectory.stage", "expand": "pastel_core.expand.stage",
+                 "prior": "pastel_core.prior.stage", "fit": "pastel_core.gaussians.stage",
+                 "refine": "pastel_core.gaussians.refine", "render": "pastel_core.gaussians.outputs",
+                 "evaluate": "pastel_core.evaluate.stage"}
+
+
+def test_every_file_a_stage_imports_is_in_its_code_version():
+    """Editing any pastel_core file a stage runs must invalidate its cache (and only those)."""
+    import json
+    import subprocess
+    import sys
+
+    assert set(STAGE_MODULES) == set(stages.STAGES)
+    code = ("import json, sys, importlib; importlib.import_module(sys.argv[1]); "
+            "print(json.dumps(sorted(m.__file__ for n, m in sys.modules.items() "
+            "if n.startswith('pastel_core') and getattr(m, '__file__', None))))")
+    root = stages._CORE_ROOT
+    for stage, module in STAGE_MODULES.items():
+        out = subprocess.run([sys.executable, "-c", code, module], capture_output=True, text=True, check=True)
+        used = {Path(f).resolve() for f in json.loads(out.stdout)} - {root / "__init__.py"}
+        covered = {p.resolve() for entry in stages.STAGES[stage].packages for p in stages._sources(entry)}
+        missing = sorted(str(p.relative_to(root)) for p in used - covered)
+        assert not missing, f"stage {stage} imports files outside its code version: {missing}"

@@ -23,8 +23,8 @@ from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.splat_ply import write_splat_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_mp4
+from pastel_core.gaussians.checkpoint import load_scene, save_scene
 from pastel_core.gaussians.model import GaussianScene
-from pastel_core.gaussians.stage import load_scene, save_scene
 
 
 class RenderConfig(BaseModel):

@@ -39,10 +39,11 @@ from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.expand.warp import SplatPoints
 from pastel_core.fileio.store import ArtifactStore
+from pastel_core.gaussians.checkpoint import load_scene, save_scene
 from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
 from pastel_core.gaussians.init import gaussians_from_points
 from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet
-from pastel_core.gaussians.stage import Progress, TrainingViews, load_scene, save_log, save_scene, train_psnr
+from pastel_core.gaussians.stage import Progress, TrainingViews, save_log, train_psnr
 
 
 class RefineConfig(BaseModel):

@@ -1,7 +1,6 @@
 """Stage 6a, ``fit``: the 4D Gaussian scene initialised from the training
 frames (``init.py``) and fitted to them (``fit.py``)."""
 
-import io
 import json
 import time
 from collections.abc import Callable
@@ -11,11 +10,11 @@ import torch
 
 from pastel_core.artifacts.gaussians import FitStats, GaussianSceneArtifact
 from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact
-from pastel_core.errors import ArtifactError
 from pastel_core.evaluate.metrics import psnr
 from pastel_core.expand.stage import ExpandConfig, load_frames, static_cloud
 from pastel_core.fileio.images import encode_png
 from pastel_core.fileio.store import ArtifactStore
+from pastel_core.gaussians.checkpoint import save_scene
 from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
 from pastel_core.gaussians.init import init_scene
 from pastel_core.gaussians.model import GaussianScene
@@ -54,20 +53,6 @@ def train_psnr(scene: GaussianScene, views: TrainingViews, every: int = 4) -> fl
             out = scene.render(i, views.cams[i][None], views.Ks[i][None], views.split.width, views.split.height)
             values.append(psnr(np.asarray(out.rgb[0].clamp(0, 1).numpy() * 255, np.uint8), np.asarray(views.rgb[i])))
     return float(np.mean(values))
-
-
-def save_scene(scene: GaussianScene, store: ArtifactStore, meaning: str) -> ArtifactRef:
-    buffer = io.BytesIO()
-    np.savez(buffer, **scene.arrays())
-    return store.put_bytes(buffer.getvalue(), MediaType.NPZ, meaning)
-
-
-def load_scene(ref: ArtifactRef, store: ArtifactStore) -> GaussianScene:
-    try:
-        with np.load(store.verify(ref), allow_pickle=False) as data:
-            return GaussianScene.from_arrays({k: data[k] for k in data.files})
-    except (KeyError, ValueError) as err:
-        raise ArtifactError(store.path_of(ref), f"not a GaussianScene checkpoint: {err}") from err
 
 
 def save_log(log: FitLog, store: ArtifactStore, title: str) -> tuple[ArtifactRef, ArtifactRef]:

@@ -4,8 +4,9 @@ deterministic on CPU, and its checkpoint reads back."""
 import numpy as np
 
 from pastel_core.expand.stage import ExpandConfig
+from pastel_core.gaussians.checkpoint import load_scene
 from pastel_core.gaussians.fit import FitConfig
-from pastel_core.gaussians.stage import fit_stage, load_scene
+from pastel_core.gaussians.stage import fit_stage
 
 
 def test_fit_learns_the_frames_deterministically(tiny_ingested):

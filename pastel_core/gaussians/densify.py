@@ -29,11 +29,11 @@ class GradStats:
     count: Tensor  # [N] steps visible
 
     @staticmethod
-    def zeros(n: int) -> "GradStats":
-        return GradStats(torch.zeros(n), torch.zeros(n))
+    def zeros(n: int, device: torch.device | str = "cpu") -> "GradStats":
+        return GradStats(torch.zeros(n, device=device), torch.zeros(n, device=device))
 
     def add(self, means2d_grad: Tensor, visible: Tensor, width: int, height: int) -> None:
-        scaled = means2d_grad * torch.tensor([width / 2, height / 2])
+        scaled = means2d_grad * torch.tensor([width / 2, height / 2], device=means2d_grad.device)
         self.total += torch.where(visible, scaled.norm(dim=-1), 0.0)
         self.count += visible.float()
 
@@ -71,7 +71,7 @@ def densify_set(scene: GaussianScene, which: str, stats: Tensor, cfg: DensifyCon
         # Split: two samples from each Gaussian, scales / 1.6.
         rot = quat_to_rotmat(gset.quats[split])
         scales = torch.exp(gset.log_scales[split])
-        samples = torch.randn(2, len(split), 3, generator=generator) * scales
+        samples = torch.randn(2, len(split), 3, generator=generator).to(scales.device) * scales
         split_means = (gset.means[split][None] + (rot[None] @ samples[..., None])[..., 0]).reshape(-1, 3)
         new = {"means": torch.cat([gset.means[clone], split_means]),
                "quats": torch.cat([gset.quats[clone], gset.quats[split].repeat(2, 1)]),

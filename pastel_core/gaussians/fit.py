@@ -65,6 +65,7 @@ class FitConfig(BaseModel):
     background: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Background colour.")
     seed: int = Field(0, description="Seed of frame order, initialisation and densification.")
     backend: str = Field("auto", description="Rasterizer backend: auto | torch | gsplat.")
+    device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
 
 
 @dataclass(frozen=True)
@@ -128,11 +129,11 @@ def rgb_loss(render: Tensor, target: Tensor, ssim_weight: float, mask: Tensor | 
 def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int,
               height: int) -> tuple[Tensor, dict[str, float], Rasterized]:
     g = scene.at_time(view.t)
-    dynamic_flag = torch.zeros(len(g.means), 1)
+    dynamic_flag = g.means.new_zeros(len(g.means), 1)
     dynamic_flag[g.num_static:] = 1.0
     out = rasterize(g.means, g.quats, g.scales, g.opacities, torch.cat([g.colors, dynamic_flag], 1),
                     view.cam_from_world[None], view.K[None], width, height,
-                    background=torch.tensor([*cfg.background, 0.0]), backend=cfg.backend)
+                    background=torch.tensor([*cfg.background, 0.0], device=g.means.device), backend=cfg.backend)
     if out.means2d.requires_grad:
         out.means2d.retain_grad()
     rgb, dyn_alpha, depth = out.rgb[0, ..., :3], out.rgb[0, ..., 3], out.depth[0]
@@ -183,7 +184,8 @@ def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int,
              sampler: Sampler | None = None) -> GaussianScene:
     """``steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i), in the order of
     ``sampler(step)`` (default: one random permutation per epoch)."""
-    with deterministic():
+    on_cpu = scene.static.means.device.type == "cpu"
+    with deterministic() if on_cpu else contextlib.nullcontext():  # CUDA's index_add_ has no deterministic path
         return _optimise(scene, views, num_views, cfg, width, height, steps, extent, densify, log, progress,
                          start_step, sampler)
 
@@ -194,7 +196,8 @@ def _optimise(scene, views, num_views, cfg, width, height, steps, extent, densif
     gen = torch.Generator().manual_seed(cfg.seed)
     optimizer = make_optimizer(scene, cfg, extent)
     dcfg = DensifyConfig(cfg.grad_threshold, cfg.dense_fraction, cfg.min_opacity, cfg.max_gaussians)
-    stats = GradStats.zeros(len(scene.static) + len(scene.dynamic))
+    device = scene.static.means.device
+    stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
     sampler = sampler or epoch_sampler(num_views, gen)
     for group in optimizer.param_groups:
         group["initial_lr"] = group["lr"]
@@ -219,7 +222,7 @@ def _optimise(scene, views, num_views, cfg, width, height, steps, extent, densif
                     events[which] = densify_set(scene, which, part, dcfg, extent, optimizer, gen)
                 events["gaussians"] = len(scene.static) + len(scene.dynamic)
                 log.events.append(events)
-                stats = GradStats.zeros(len(scene.static) + len(scene.dynamic))
+                stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
         if progress is not None:
             progress(step + 1 - start_step, steps, terms)
     return scene

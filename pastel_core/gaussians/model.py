@@ -18,6 +18,11 @@ from pastel_core.gaussians.rasterize import Rasterized, rasterize
 PARAM_NAMES = ("means", "quats", "log_scales", "opacity_logits", "color_logits")
 
 
+def resolve_device(name: str) -> torch.device:
+    """``auto``: CUDA when available, else the CPU; otherwise the named device."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu") if name == "auto" else torch.device(name)
+
+
 class GaussianSet(nn.Module):
     def __init__(self, means: Tensor, quats: Tensor, log_scales: Tensor, opacity_logits: Tensor,
                  color_logits: Tensor) -> None:

@@ -24,7 +24,7 @@ from pastel_core.fileio.splat_ply import write_splat_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_mp4
 from pastel_core.gaussians.checkpoint import load_scene, save_scene
-from pastel_core.gaussians.model import GaussianScene
+from pastel_core.gaussians.model import GaussianScene, resolve_device
 
 
 class RenderConfig(BaseModel):
@@ -35,6 +35,7 @@ class RenderConfig(BaseModel):
     export_frames: tuple[int, ...] = Field((), description="Training frames to export as 3DGS PLY, besides the "
                                                            "canonical one.")
     video_fps: float = Field(10.0, gt=0, description="Frame rate of the trajectory MP4s.")
+    device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
 
 
 def nearest_time(train_times: tuple[int, ...], t: int) -> int:
@@ -43,21 +44,23 @@ def nearest_time(train_times: tuple[int, ...], t: int) -> int:
 
 def render_split(model: GaussianScene, split: SplitArtifact, train_times: tuple[int, ...],
                  store: ArtifactStore) -> np.ndarray:
-    cams = torch.from_numpy(store.get_array(split.cam_from_world)).float()
-    Ks = torch.from_numpy(store.get_array(split.intrinsics)).float()
+    device = model.static.means.device
+    cams = torch.from_numpy(store.get_array(split.cam_from_world)).float().to(device)
+    Ks = torch.from_numpy(store.get_array(split.intrinsics)).float().to(device)
     out = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
     with torch.no_grad():
         for i, t in enumerate(split.time_ids):
             rgb = model.render(nearest_time(train_times, t), cams[i][None], Ks[i][None], split.width, split.height)
-            out[i] = np.round(rgb.rgb[0].clamp(0, 1).numpy() * 255).astype(np.uint8)
+            out[i] = np.round(rgb.rgb[0].clamp(0, 1).cpu().numpy() * 255).astype(np.uint8)
     return out
 
 
 def splat_ply_at(model: GaussianScene, t: int, store: ArtifactStore, meaning: str) -> ArtifactRef:
     with torch.no_grad():
         g = model.at_time(t)
-        arrays = (g.means.numpy(), g.quats.numpy(), np.log(g.scales.numpy()),
-                  np.log(g.opacities.numpy()) - np.log1p(-g.opacities.numpy()), g.colors.numpy())
+        means, quats, scales, opacities, colors = (x.cpu().numpy() for x in (g.means, g.quats, g.scales,
+                                                                             g.opacities, g.colors))
+        arrays = (means, quats, np.log(scales), np.log(opacities) - np.log1p(-opacities), colors)
     return store.put_file(MediaType.PLY, lambda p: write_splat_ply(p, *arrays), meaning)
 
 
@@ -65,7 +68,9 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
                  plan: TrajectoryArtifact, cfg: RenderConfig, store: ArtifactStore) -> RenderArtifact:
     start = time.perf_counter()
     train_times = scene.splits["train"].time_ids
-    models = {"fit": load_scene(fitted.checkpoint, store), "refined": load_scene(refined.checkpoint, store)}
+    device = resolve_device(cfg.device)
+    models = {"fit": load_scene(fitted.checkpoint, store).to(device),
+              "refined": load_scene(refined.checkpoint, store).to(device)}
     predictions: dict[str, dict[str, ArtifactRef]] = {}
     rendered, render_seconds = 0, 0.0
     for method, model in models.items():
@@ -84,10 +89,10 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
     videos = []
     with torch.no_grad():
         for record in plan.trajectories:
-            cams = torch.from_numpy(store.get_array(record.cam_from_world)).float()
-            Ks = torch.from_numpy(store.get_array(record.intrinsics)).float()
+            cams = torch.from_numpy(store.get_array(record.cam_from_world)).float().to(device)
+            Ks = torch.from_numpy(store.get_array(record.intrinsics)).float().to(device)
             frames = np.stack([np.round(final.render(t, cams[i][None], Ks[i][None], record.width_px,
-                                                     record.height_px).rgb[0].clamp(0, 1).numpy() * 255)
+                                                     record.height_px).rgb[0].clamp(0, 1).cpu().numpy() * 255)
                                .astype(np.uint8) for i, t in enumerate(record.source_frames)])
             videos.append(store.put_file(MediaType.MP4, lambda p, v=frames: write_mp4(p, v, cfg.video_fps),
                                          f"trajectory {record.index} rendered"))

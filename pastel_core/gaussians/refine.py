@@ -42,7 +42,7 @@ from pastel_core.fileio.store import ArtifactStore
 from pastel_core.gaussians.checkpoint import load_scene, save_scene
 from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
 from pastel_core.gaussians.init import gaussians_from_points
-from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet
+from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet, resolve_device
 from pastel_core.gaussians.stage import Progress, TrainingViews, save_log, train_psnr
 
 
@@ -70,12 +70,13 @@ def refine_masks(model: GaussianScene, cams: np.ndarray, Ks: np.ndarray, times: 
     unreliable = np.zeros(valid.shape, bool)
     with torch.no_grad():
         for i, t in enumerate(times):
-            out = model.render(t, torch.from_numpy(cams[i][None]).float(), torch.from_numpy(Ks[i][None]).float(),
-                               width, height)
+            device = model.static.means.device
+            out = model.render(t, torch.from_numpy(cams[i][None]).float().to(device),
+                               torch.from_numpy(Ks[i][None]).float().to(device), width, height)
             render = out.rgb[0].clamp(0, 1).permute(2, 0, 1)[None]
-            target = torch.from_numpy(warped[i]).float().permute(2, 0, 1)[None] / 255.0
+            target = torch.from_numpy(warped[i]).float().permute(2, 0, 1)[None].to(device) / 255.0
             ssim_map = kornia.metrics.ssim(render, target, 11)[0].mean(0)
-            unreliable[i] = (ssim_map < epsilon).numpy()
+            unreliable[i] = (ssim_map < epsilon).cpu().numpy()
     return ~valid, unreliable
 
 
@@ -120,15 +121,16 @@ def seed_points(invisible: np.ndarray, depth_m: np.ndarray, rgb: np.ndarray, cam
 
 def add_static(model: GaussianScene, seeds: GaussianSet) -> None:
     s = model.static
-    model.static = GaussianSet(*(torch.cat([getattr(s, n).detach(), getattr(seeds, n).detach()])
+    model.static = GaussianSet(*(torch.cat([getattr(s, n).detach(), getattr(seeds, n).detach().to(s.means.device)])
                                  for n in PARAM_NAMES))
 
 
 def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: TrajectoryArtifact,
                  expanded: ExpandArtifact, refined: PriorArtifact, fit_cfg: FitConfig, cfg: RefineConfig,
                  store: ArtifactStore, progress: Progress | None = None) -> GaussianSceneArtifact:
-    model = load_scene(fitted.checkpoint, store)
-    train = TrainingViews(scene, store)
+    device = resolve_device(fit_cfg.device)
+    model = load_scene(fitted.checkpoint, store).to(device)
+    train = TrainingViews(scene, store, device)
     prior_views: list[View] = []
     seeds: list[SplatPoints] = []
     invisible_px = unreliable_px = union_px = total_px = 0
@@ -147,10 +149,10 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
         seeds += [seed_points(invisible[i], depth[i], target[i], cams[i], Ks[i], cfg.seed_stride)
                   for i in range(len(cams)) if i % cfg.seed_every == 0 or i == len(cams) - 1]
         for i, t in enumerate(record.source_frames):
-            prior_views.append(View(t=t, cam_from_world=torch.from_numpy(cams[i]).float(),
-                                    K=torch.from_numpy(Ks[i]).float(),
-                                    rgb=torch.from_numpy(target[i]).float() / 255.0,
-                                    rgb_mask=torch.from_numpy(mask[i]), rgb_weight=cfg.prior_weight))
+            to = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
+            prior_views.append(View(t=t, cam_from_world=to(cams[i]).float(), K=to(Ks[i]).float(),
+                                    rgb=to(target[i]).float() / 255.0, rgb_mask=to(mask[i]),
+                                    rgb_weight=cfg.prior_weight))
     if (width, height) != (train.split.width, train.split.height) and prior_views:
         raise ValueError(f"trajectory views are {width}x{height} but the input frames "
                          f"{train.split.width}x{train.split.height}")

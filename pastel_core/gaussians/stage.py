@@ -17,7 +17,7 @@ from pastel_core.fileio.store import ArtifactStore
 from pastel_core.gaussians.checkpoint import save_scene
 from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
 from pastel_core.gaussians.init import init_scene
-from pastel_core.gaussians.model import GaussianScene
+from pastel_core.gaussians.model import GaussianScene, resolve_device
 from pastel_core.viz.loss_curve import loss_curve_figure
 
 Progress = Callable[[int, int, dict], None]
@@ -26,23 +26,24 @@ Progress = Callable[[int, int, dict], None]
 class TrainingViews:
     """The input frames as supervision views (targets read from memory maps on demand)."""
 
-    def __init__(self, scene: SceneArtifact, store: ArtifactStore) -> None:
+    def __init__(self, scene: SceneArtifact, store: ArtifactStore, device: torch.device | str = "cpu") -> None:
+        self.device = torch.device(device)
         train = scene.splits["train"]
         self.split = train
         self.rgb = store.get_array(train.rgb, mmap=True)
         self.depth = None if train.depth_m is None else store.get_array(train.depth_m, mmap=True)
         self.dynamic = None if train.dynamic_mask is None else store.get_array(train.dynamic_mask, mmap=True)
-        self.cams = torch.from_numpy(store.get_array(train.cam_from_world)).float()
-        self.Ks = torch.from_numpy(store.get_array(train.intrinsics)).float()
+        self.cams = torch.from_numpy(store.get_array(train.cam_from_world)).float().to(self.device)
+        self.Ks = torch.from_numpy(store.get_array(train.intrinsics)).float().to(self.device)
 
     def __len__(self) -> int:
         return len(self.cams)
 
     def __call__(self, i: int) -> View:
-        return View(t=i, cam_from_world=self.cams[i], K=self.Ks[i],
-                    rgb=torch.from_numpy(np.array(self.rgb[i])).float() / 255.0,
-                    depth_m=None if self.depth is None else torch.from_numpy(np.array(self.depth[i])),
-                    dynamic_mask=None if self.dynamic is None else torch.from_numpy(np.array(self.dynamic[i])))
+        to = lambda a: torch.from_numpy(np.array(a)).to(self.device)  # noqa: E731
+        return View(t=i, cam_from_world=self.cams[i], K=self.Ks[i], rgb=to(self.rgb[i]).float() / 255.0,
+                    depth_m=None if self.depth is None else to(self.depth[i]),
+                    dynamic_mask=None if self.dynamic is None else to(self.dynamic[i]))
 
 
 def train_psnr(scene: GaussianScene, views: TrainingViews, every: int = 4) -> float:
@@ -51,7 +52,8 @@ def train_psnr(scene: GaussianScene, views: TrainingViews, every: int = 4) -> fl
     with torch.no_grad():
         for i in range(0, len(views), every):
             out = scene.render(i, views.cams[i][None], views.Ks[i][None], views.split.width, views.split.height)
-            values.append(psnr(np.asarray(out.rgb[0].clamp(0, 1).numpy() * 255, np.uint8), np.asarray(views.rgb[i])))
+            rendered = np.asarray(out.rgb[0].clamp(0, 1).cpu().numpy() * 255, np.uint8)
+            values.append(psnr(rendered, np.asarray(views.rgb[i])))
     return float(np.mean(values))
 
 
@@ -67,8 +69,9 @@ def fit_stage(scene: SceneArtifact, cfg: FitConfig, expand: ExpandConfig, store:
               progress: Progress | None = None) -> GaussianSceneArtifact:
     frames = load_frames(scene, store)
     static, _ = static_cloud(frames, expand)
-    model = init_scene(frames, static, cfg.num_bases, cfg.max_dynamic_init, cfg.init_opacity, cfg.seed)
-    views = TrainingViews(scene, store)
+    device = resolve_device(cfg.device)
+    model = init_scene(frames, static, cfg.num_bases, cfg.max_dynamic_init, cfg.init_opacity, cfg.seed).to(device)
+    views = TrainingViews(scene, store, device)
     initial = train_psnr(model, views)
     log = FitLog()
     start = time.perf_counter()

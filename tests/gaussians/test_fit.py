@@ -2,6 +2,8 @@
 deterministic on CPU, and its checkpoint reads back."""
 
 import numpy as np
+import pytest
+import torch
 
 from pastel_core.expand.stage import ExpandConfig
 from pastel_core.gaussians.checkpoint import load_scene
@@ -22,3 +24,12 @@ def test_fit_learns_the_frames_deterministically(tiny_ingested):
     a, b = load_scene(first.checkpoint, store).arrays(), load_scene(second.checkpoint, store).arrays()
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)  # deterministic on CPU
     assert store.get_bytes(first.figures["loss_curve"])[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_fit_runs_on_cuda(tiny_ingested):  # pragma: no cover - no GPU in CI
+    scene, store = tiny_ingested
+    cfg = FitConfig(steps=100, densify_from=40, densify_every=50, device="cuda")
+    stats = fit_stage(scene, cfg, ExpandConfig(), store).stats
+    assert stats.final_train_psnr > stats.initial_train_psnr + 3

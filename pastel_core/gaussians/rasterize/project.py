@@ -66,7 +66,7 @@ def project_gaussians(
     zeros = torch.zeros_like(z)
     J = torch.stack([torch.stack([fx / safe_z, zeros, -fx * tx / safe_z**2], -1),
                      torch.stack([zeros, fy / safe_z, -fy * ty / safe_z**2], -1)], -2)  # [C, N, 2, 3]
-    cov2 = J @ cov_c @ J.transpose(-1, -2) + eps2d * torch.eye(2, dtype=means.dtype)
+    cov2 = J @ cov_c @ J.transpose(-1, -2) + eps2d * torch.eye(2, dtype=means.dtype, device=means.device)
     sxx, sxy, syy = cov2[..., 0, 0], cov2[..., 0, 1], cov2[..., 1, 1]
     det = sxx * syy - sxy**2
     safe_det = torch.where(det > 0, det, torch.ones_like(det))

@@ -35,7 +35,9 @@ def composite_dense(proj: Projected, opacities: Float[Tensor, " N"], colors: Flo
                     height: int, background: Float[Tensor, "3"] | None = None) -> Rendered:
     num_cams = proj.means2d.shape[0]
     dtype = proj.means2d.dtype
-    v, u = torch.meshgrid(torch.arange(height, dtype=dtype), torch.arange(width, dtype=dtype), indexing="ij")
+    dev = proj.means2d.device
+    v, u = torch.meshgrid(torch.arange(height, dtype=dtype, device=dev), torch.arange(width, dtype=dtype, device=dev),
+                          indexing="ij")
     pix = torch.stack([u, v], -1).reshape(-1, 2)  # [P, 2]
     rgbs, depths, alphas = [], [], []
     for cam in range(num_cams):

@@ -190,8 +190,10 @@ def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int,
                          start_step, sampler)
 
 
-def _optimise(scene, views, num_views, cfg, width, height, steps, extent, densify, log, progress, start_step,
-              sampler) -> GaussianScene:
+def _optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int, cfg: FitConfig, width: int,
+              height: int, steps: int, extent: float, densify: bool, log: FitLog,
+              progress: Callable[[int, int, dict], None] | None, start_step: int,
+              sampler: Sampler | None) -> GaussianScene:
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     optimizer = make_optimizer(scene, cfg, extent)

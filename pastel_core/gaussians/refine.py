@@ -37,6 +37,7 @@ from pastel_core.artifacts.gaussians import FitStats, GaussianSceneArtifact, Ref
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
+from pastel_core.errors import StageError
 from pastel_core.expand.warp import SplatPoints
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.gaussians.checkpoint import load_scene, save_scene
@@ -131,12 +132,14 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
     device = resolve_device(fit_cfg.device)
     model = load_scene(fitted.checkpoint, store).to(device)
     train = TrainingViews(scene, store, device)
-    prior_views: list[View] = []
+    prior_views: list[tuple] = []  # (t, cam_from_world, K, target uint8, mask): Views are built per step
     seeds: list[SplatPoints] = []
     invisible_px = unreliable_px = union_px = total_px = 0
-    width = height = 0
     for record, warped, video in zip(plan.trajectories, expanded.trajectories, refined.trajectories, strict=True):
         width, height = record.width_px, record.height_px
+        if (width, height) != (train.split.width, train.split.height):
+            raise StageError(f"scene {scene.source.name}: trajectory {record.index} is {width}x{height} but the "
+                             f"input frames are {train.split.width}x{train.split.height}")
         cams, Ks = store.get_array(record.cam_from_world), store.get_array(record.intrinsics)
         rgb, valid = store.get_array(warped.rgb), store.get_array(warped.valid)
         invisible, unreliable = refine_masks(model, cams, Ks, record.source_frames, rgb, valid, cfg.unreliable_ssim,
@@ -148,14 +151,7 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
         depth = store.get_array(warped.depth_m)
         seeds += [seed_points(invisible[i], depth[i], target[i], cams[i], Ks[i], cfg.seed_stride)
                   for i in range(len(cams)) if i % cfg.seed_every == 0 or i == len(cams) - 1]
-        for i, t in enumerate(record.source_frames):
-            to = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
-            prior_views.append(View(t=t, cam_from_world=to(cams[i]).float(), K=to(Ks[i]).float(),
-                                    rgb=to(target[i]).float() / 255.0, rgb_mask=to(mask[i]),
-                                    rgb_weight=cfg.prior_weight))
-    if (width, height) != (train.split.width, train.split.height) and prior_views:
-        raise ValueError(f"trajectory views are {width}x{height} but the input frames "
-                         f"{train.split.width}x{train.split.height}")
+        prior_views += [(t, cams[i], Ks[i], target[i], mask[i]) for i, t in enumerate(record.source_frames)]
     num_train = len(train)
     gen = torch.Generator().manual_seed(cfg.seed)
     seeded = SplatPoints.concat(seeds) if seeds else None
@@ -172,7 +168,14 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
             return num_train + int(torch.randint(len(prior_views), (1,), generator=gen))
         return int(torch.randint(num_train, (1,), generator=gen))
 
-    views = lambda i: train(i) if i < num_train else prior_views[i - num_train]  # noqa: E731
+    def views(i: int) -> View:
+        if i < num_train:
+            return train(i)
+        t, cam, K, target, mask = prior_views[i - num_train]
+        to = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
+        return View(t=t, cam_from_world=to(cam).float(), K=to(K).float(), rgb=to(target).float() / 255.0,
+                    rgb_mask=to(mask), rgb_weight=cfg.prior_weight)
+
     log = FitLog()
     start = time.perf_counter()
     initial = train_psnr(model, train)

@@ -42,7 +42,7 @@ def reconstruct_scene(
         fitted = runner.run("fit", fit, scene_artifact, params.fit, params.expand, store)
         refined = runner.run("refine", refine, scene_artifact, fitted, plan, expanded, refined_videos, params.fit,
                              params.refine, store)
-        rendered = runner.run("render", render, scene_artifact, fitted, refined, plan, params.render, store)
+        rendered = runner.run("render", render, scene_artifact, fitted, refined, plan, pano, params.render, store)
         scores = runner.run("evaluate", evaluate, scene_artifact, pano, rendered, params.evaluate, params.expand,
                             params.prior, store)
         runner.export_metrics(scores)

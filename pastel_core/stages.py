@@ -38,7 +38,7 @@ STAGES: dict[str, StageInfo] = {
                                           "expand", "evaluate/__init__.py", "evaluate/metrics.py", "viz"), 1),
     "refine": StageInfo("refine", ("gaussians", "expand", "evaluate", "viz", "fileio", "geometry", "artifacts",
                                    "errors.py"), 1),
-    "render": StageInfo("render", _GAUSSIANS + ("gaussians/outputs.py",), 1),
+    "render": StageInfo("render", _GAUSSIANS + ("gaussians/outputs.py", "gaussians/background.py"), 1),
     "evaluate": StageInfo("evaluate", ("evaluate", "prior", "expand", "fileio", "geometry", "artifacts",
                                        "errors.py"), 2),
 }

@@ -4,6 +4,7 @@ from prefect import task
 
 from pastel_core.artifacts.gaussians import GaussianSceneArtifact, RenderArtifact
 from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.gaussians.outputs import RenderConfig, render_stage
@@ -12,6 +13,6 @@ from tasks.caching import stage_cache_policy
 
 @task(name="render", cache_policy=stage_cache_policy("render"), persist_result=True, result_serializer="json")
 def render(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: GaussianSceneArtifact,
-           plan: TrajectoryArtifact, cfg: RenderConfig, store: StoreSpec) -> RenderArtifact:
+           plan: TrajectoryArtifact, pano: PanoramaArtifact, cfg: RenderConfig, store: StoreSpec) -> RenderArtifact:
     """Renders of the fitted and refined scene, and its exports."""
-    return render_stage(scene, fitted, refined, plan, cfg, ArtifactStore(store))
+    return render_stage(scene, fitted, refined, plan, pano, cfg, ArtifactStore(store))

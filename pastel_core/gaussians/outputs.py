@@ -3,7 +3,9 @@
 * The evaluation views (val, and the synthetic ``beyond`` views) rendered at
   their times, by the fitted scene and by the refined one, in the layout the
   evaluator reads (uint8 [N, H, W, 3], split order); the time of a view is
-  that of the nearest training frame.
+  that of the nearest training frame. Where no Gaussian covers a pixel, the
+  inpainted panorama shows through (``background.py``; off with
+  ``panorama_background=False``).
 * Every trajectory rendered to an MP4, for people to watch.
 * Rendering speed (evaluation views, no gradients).
 * Exports: the scene at its canonical frame (and at chosen frames) as the
@@ -19,10 +21,12 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.gaussians import GaussianSceneArtifact, RenderArtifact
 from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
+from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.splat_ply import write_splat_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_mp4
+from pastel_core.gaussians.background import PanoramaBackground
 from pastel_core.gaussians.checkpoint import load_scene, save_scene
 from pastel_core.gaussians.model import GaussianScene, resolve_device
 
@@ -36,22 +40,34 @@ class RenderConfig(BaseModel):
                                                            "canonical one.")
     video_fps: float = Field(10.0, gt=0, description="Frame rate of the trajectory MP4s.")
     device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
+    panorama_background: bool = Field(True, description="Show the inpainted panorama where no Gaussian covers a "
+                                                        "pixel (background.py); False: black.")
 
 
 def nearest_time(train_times: tuple[int, ...], t: int) -> int:
     return int(np.argmin(np.abs(np.asarray(train_times) - t)))
 
 
-def render_split(model: GaussianScene, split: SplitArtifact, train_times: tuple[int, ...],
-                 store: ArtifactStore) -> np.ndarray:
+def render_view(model: GaussianScene, t: int, cam_from_world: torch.Tensor, K: torch.Tensor, width: int, height: int,
+                background: PanoramaBackground | None) -> np.ndarray:
+    """uint8 [H, W, 3] of one view, over the panorama background when one is given."""
+    out = model.render(t, cam_from_world[None], K[None], width, height)
+    rgb = out.rgb[0]
+    if background is not None:
+        rgb = rgb + (1.0 - out.alpha[0])[..., None] * background.image(cam_from_world, K, width, height)
+    return np.round(rgb.clamp(0, 1).cpu().numpy() * 255).astype(np.uint8)
+
+
+def render_split(model: GaussianScene, split: SplitArtifact, train_times: tuple[int, ...], store: ArtifactStore,
+                 background: PanoramaBackground | None = None) -> np.ndarray:
     device = model.static.means.device
     cams = torch.from_numpy(store.get_array(split.cam_from_world)).float().to(device)
     Ks = torch.from_numpy(store.get_array(split.intrinsics)).float().to(device)
     out = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
     with torch.no_grad():
         for i, t in enumerate(split.time_ids):
-            rgb = model.render(nearest_time(train_times, t), cams[i][None], Ks[i][None], split.width, split.height)
-            out[i] = np.round(rgb.rgb[0].clamp(0, 1).cpu().numpy() * 255).astype(np.uint8)
+            out[i] = render_view(model, nearest_time(train_times, t), cams[i], Ks[i], split.width, split.height,
+                                 background)
     return out
 
 
@@ -65,8 +81,10 @@ def splat_ply_at(model: GaussianScene, t: int, store: ArtifactStore, meaning: st
 
 
 def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: GaussianSceneArtifact,
-                 plan: TrajectoryArtifact, cfg: RenderConfig, store: ArtifactStore) -> RenderArtifact:
+                 plan: TrajectoryArtifact, panorama: PanoramaArtifact, cfg: RenderConfig,
+                 store: ArtifactStore) -> RenderArtifact:
     start = time.perf_counter()
+    background = PanoramaBackground.from_panorama(panorama, store) if cfg.panorama_background else None
     train_times = scene.splits["train"].time_ids
     device = resolve_device(cfg.device)
     models = {"fit": load_scene(fitted.checkpoint, store).to(device),
@@ -80,7 +98,7 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
             if split is None or name == "train":
                 continue
             t0 = time.perf_counter()
-            images = render_split(model, split, train_times, store)
+            images = render_split(model, split, train_times, store, background)
             if method == "refined":
                 render_seconds += time.perf_counter() - t0
                 rendered += len(images)
@@ -91,9 +109,8 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
         for record in plan.trajectories:
             cams = torch.from_numpy(store.get_array(record.cam_from_world)).float().to(device)
             Ks = torch.from_numpy(store.get_array(record.intrinsics)).float().to(device)
-            frames = np.stack([np.round(final.render(t, cams[i][None], Ks[i][None], record.width_px,
-                                                     record.height_px).rgb[0].clamp(0, 1).cpu().numpy() * 255)
-                               .astype(np.uint8) for i, t in enumerate(record.source_frames)])
+            frames = np.stack([render_view(final, t, cams[i], Ks[i], record.width_px, record.height_px, background)
+                               for i, t in enumerate(record.source_frames)])
             videos.append(store.put_file(MediaType.MP4, lambda p, v=frames: write_mp4(p, v, cfg.video_fps),
                                          f"trajectory {record.index} rendered"))
     canonical = final.bases.canonical_t

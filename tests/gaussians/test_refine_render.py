@@ -81,3 +81,24 @@ def test_splat_ply_round_trip(tmp_path):
     np.testing.assert_allclose(cloud.point.opacity.numpy()[:, 0], logits, atol=1e-6)
     np.testing.assert_allclose(cloud.point.rot.numpy(), unit, atol=1e-6)
     np.testing.assert_allclose(cloud.point.f_dc.numpy() * SH_C0 + 0.5, rgb, atol=1e-6)
+
+
+def test_the_panorama_background_looks_up_the_pixel_ray_direction():
+    from pastel_core.gaussians.background import PanoramaBackground
+
+    w, h = 64, 32
+    ramp = (torch.arange(w, dtype=torch.float32) + 0.5) / w  # red = u / w, so red tells the azimuth
+    rgb = torch.stack([ramp.expand(h, w), torch.zeros(h, w), torch.zeros(h, w)], -1)
+    bg = PanoramaBackground(rgb, torch.eye(4), radius_m=10.0)
+    K = intrinsics_matrix(20.0, 20.0, 7.0, 5.0).float()
+    for target, theta in (((1.0, 0.0, 0.0), 0.0), ((0.0, 1.0, 0.0), np.pi / 2), ((-1.0, 0.0, 0.0), np.pi)):
+        cam = look_at(torch.zeros(1, 3), torch.tensor([target]), torch.tensor([[0.0, 0.0, -1.0]]))[0].float()
+        image = bg.image(cam, K, 15, 11)
+        expected = (theta / (2 * np.pi) + 0.5) % 1.0  # u / w of the pixel the centre ray hits
+        assert abs(float(image[5, 7, 0]) - expected) <= 1.0 / w + 1e-6, (target, float(image[5, 7, 0]))
+    # From a camera off the centre, the ray meets the sphere first: the direction from P^c differs.
+    cam = look_at(torch.tensor([[0.0, -5.0, 0.0]]), torch.tensor([[1.0, -5.0, 0.0]]),
+                  torch.tensor([[0.0, 0.0, -1.0]]))[0].float()
+    hit = np.array([np.sqrt(100 - 25), -5.0])  # where the +x ray from (0, -5) meets radius 10
+    expected = (np.arctan2(hit[1], hit[0]) / (2 * np.pi) + 0.5) % 1.0
+    assert abs(float(bg.image(cam, K, 15, 11)[5, 7, 0]) - expected) <= 1.0 / w + 1e-6

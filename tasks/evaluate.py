@@ -1,7 +1,5 @@
 """Stage 7, evaluate: the scene's evaluation views scored under a named protocol."""
 
-import re
-
 from prefect import task
 from prefect.artifacts import create_markdown_artifact
 from prefect.context import TaskRunContext
@@ -15,6 +13,7 @@ from pastel_core.expand.stage import ExpandConfig
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.prior.stage import PriorConfig
 from tasks.caching import stage_cache_policy
+from tasks.publish import artifact_key
 
 
 @task(name="evaluate", cache_policy=stage_cache_policy("evaluate"), persist_result=True, result_serializer="json")
@@ -23,7 +22,6 @@ def evaluate(scene: SceneArtifact, pano: PanoramaArtifact, rendered: RenderArtif
     """Per-frame metrics, error maps, mean_metrics_dict.json; the table as a Prefect markdown artifact."""
     result = evaluate_stage(scene, pano, rendered, cfg, expand_cfg, prior_cfg, ArtifactStore(store))
     if TaskRunContext.get() is not None:
-        key = re.sub(r"[^a-z0-9-]+", "-", f"metrics-{scene.source.name}".lower()).strip("-")
-        create_markdown_artifact(markdown=result.table_markdown, key=key,
+        create_markdown_artifact(markdown=result.table_markdown, key=artifact_key("metrics", scene.source.name),
                                  description=f"{cfg.protocol} metrics of {scene.source.name}")
     return result

@@ -1,12 +1,13 @@
 """Progress of long stages: a bar on the terminal (stderr) and a Prefect
 progress artifact, updated a few dozen times per run, not every step."""
 
-import re
 import sys
 import time
 
 from prefect.artifacts import create_progress_artifact, update_progress_artifact
 from prefect.context import TaskRunContext
+
+from tasks.publish import artifact_key
 
 
 class StageProgress:
@@ -15,8 +16,8 @@ class StageProgress:
         self.start = time.perf_counter()
         self.artifact = None
         if TaskRunContext.get() is not None:
-            key = re.sub(r"[^a-z0-9-]+", "-", f"{stage}-{scene}-progress".lower()).strip("-")
-            self.artifact = create_progress_artifact(0.0, key=key, description=f"{stage} of {scene}")
+            self.artifact = create_progress_artifact(0.0, key=artifact_key(stage, scene, "progress"),
+                                                     description=f"{stage} of {scene}")
 
     def __call__(self, done: int, total: int, terms: dict) -> None:
         every = max(1, total // self.updates)

@@ -25,6 +25,11 @@ def _thumbnail_uri(path) -> str:
     return "data:image/jpeg;base64," + base64.b64encode(buf.tobytes()).decode() if ok else ""
 
 
+def artifact_key(*parts: str) -> str:
+    """A Prefect artifact key (lowercase letters, digits and dashes) from name parts."""
+    return re.sub(r"[^a-z0-9-]+", "-", "-".join(parts).lower()).strip("-")
+
+
 def publish_figures(stage: str, scene: str, figures: dict[str, ArtifactRef], store: ArtifactStore) -> None:
     """A markdown artifact keyed ``<stage>-<scene>``; no-op outside a task run."""
     if TaskRunContext.get() is None or not figures:
@@ -33,5 +38,5 @@ def publish_figures(stage: str, scene: str, figures: dict[str, ArtifactRef], sto
     for name, ref in figures.items():
         path = store.verify(ref)
         lines += [f"## {name}", "", f"![{name}]({_thumbnail_uri(path)})", "", f"`{path}`", ""]
-    key = re.sub(r"[^a-z0-9-]+", "-", f"{stage}-{scene}".lower()).strip("-")
-    create_markdown_artifact(markdown="\n".join(lines), key=key, description=f"{stage} figures of {scene}")
+    create_markdown_artifact(markdown="\n".join(lines), key=artifact_key(stage, scene),
+                             description=f"{stage} figures of {scene}")

@@ -97,6 +97,10 @@ class SplitArtifact(BaseModel):
     def num_frames(self) -> int:
         return len(self.item_ids)
 
+    def nearest_frame(self, t: int) -> int:
+        """Index of the frame whose time is nearest to ``t`` (the first of a tie)."""
+        return min(range(len(self.time_ids)), key=lambda i: abs(self.time_ids[i] - t))
+
 
 class IngestStats(BaseModel):
     """Counts and fractions measured while ingesting."""

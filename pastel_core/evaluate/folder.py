@@ -14,7 +14,7 @@ from pastel_core.artifacts.evaluate import SplitScore
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.errors import ArtifactError, SceneError
 from pastel_core.evaluate.protocols import get_protocol
-from pastel_core.evaluate.stage import EvaluateConfig, lpips_or_reason, score_split
+from pastel_core.evaluate.stage import EvaluateConfig, Truth, lpips_or_reason, score_split
 from pastel_core.evaluate.table import metric_table
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.store import ArtifactStore
@@ -56,10 +56,7 @@ def evaluate_folder(pred_dir: Path, scene: SceneArtifact, split: str, cfg: Evalu
     protocol = get_protocol(cfg.protocol)
     model, reason = lpips_or_reason(cfg)
     method = Path(pred_dir).name
-    score: SplitScore = score_split(
-        method, split, pred, store.get_array(s.rgb), s.item_ids, s.time_ids, s.camera_ids, protocol,
-        None if s.covisible is None else store.get_array(s.covisible),
-        None if s.unseen is None else store.get_array(s.unseen), model, cfg, store)
+    score: SplitScore = score_split(method, s, pred, Truth.load(s, store), protocol, model, cfg, store)
     return {"protocol": protocol.name, "protocol_description": protocol.description, "split": split,
             "scene": scene.source.name, "method": method, "width": s.width, "height": s.height,
             "frames": [{"item_id": f.item_id, **f.metrics} for f in score.frames], "mean": score.mean,

@@ -84,10 +84,14 @@ def _partial_blur(z: Tensor, mask: Tensor, taps: Tensor) -> tuple[Tensor, Tensor
     return z, mask
 
 
-def covered_windows(mask: np.ndarray) -> Tensor:
-    """[H', W'] bool: the SSIM windows (Gaussian 11, "valid") that hold at least one masked pixel."""
+def covered_windows(mask: np.ndarray, size: int = 11) -> Tensor:
+    """[H', W'] bool: the SSIM windows ("valid") that hold at least one masked pixel (the partial
+    convolution's own mask after its two passes)."""
     m = torch.from_numpy(quantize(mask))
-    return _partial_blur(torch.zeros((1,) + m.shape, dtype=torch.float64), m, torch.from_numpy(gaussian_taps()))[1] > 0
+    ones = torch.ones(size, dtype=torch.float64)
+    for axis in (-1, -2):
+        m = (_conv_valid(m[None], ones, axis)[0] != 0).to(torch.float64)
+    return m > 0
 
 
 def ssim_map(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = None, window: str = "gaussian11") -> Tensor:

@@ -28,10 +28,6 @@ class WarpedSplit:
     valid: np.ndarray  # bool [N, H, W]
 
 
-def _nearest_train_frame(train_times: tuple[int, ...], t: int) -> int:
-    return int(np.argmin(np.abs(np.asarray(train_times) - t)))
-
-
 def warp_split(split: SplitArtifact, train: SplitArtifact, frames: Frames, static: SplatPoints,
                cfg: ExpandConfig, store: ArtifactStore) -> WarpedSplit:
     """Each evaluation frame warped from the static cloud and the moving points at its time."""
@@ -40,7 +36,7 @@ def warp_split(split: SplitArtifact, train: SplitArtifact, frames: Frames, stati
     valid = np.zeros((split.num_frames, split.height, split.width), bool)
     cached = None  # frames are often sorted by time: keep the last moving points
     for i, t in enumerate(split.time_ids):
-        source = _nearest_train_frame(train.time_ids, t)
+        source = train.nearest_frame(t)
         if cached is None or cached[0] != source:
             cached = (source, moving_points(frames, source))
         view = splat_view(SplatPoints.concat([static, cached[1]]), torch.from_numpy(cams[i]),

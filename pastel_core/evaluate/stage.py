@@ -11,6 +11,7 @@ named protocol (``protocols.py``), with per-frame error maps and DyCheck's
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -19,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.evaluate import EvaluationArtifact, FrameScore, SplitScore
 from pastel_core.artifacts.gaussians import RenderArtifact
-from pastel_core.artifacts.models import MediaType, SceneArtifact
+from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, load_lpips
 from pastel_core.evaluate.predict import predict_splits
@@ -58,19 +59,36 @@ def lpips_or_reason(cfg: EvaluateConfig) -> tuple[AlexLpips | None, str | None]:
         return None, str(err)
 
 
-def score_split(method: str, name: str, pred: np.ndarray, gt: np.ndarray, item_ids, time_ids, camera_ids,
-                protocol: Protocol, covisible: np.ndarray | None, unseen: np.ndarray | None, model: AlexLpips | None,
-                cfg: EvaluateConfig, store: ArtifactStore) -> SplitScore:
+@dataclass(frozen=True)
+class Truth:
+    """A split's ground truth, read once however many methods are scored on it."""
+
+    rgb: np.ndarray  # uint8 [N, H, W, 3]
+    covisible: np.ndarray | None  # bool [N, H, W]
+    unseen: np.ndarray | None  # bool [N, H, W]
+
+    @staticmethod
+    def load(split: SplitArtifact, store: ArtifactStore) -> "Truth":
+        return Truth(store.get_array(split.rgb), None if split.covisible is None else store.get_array(split.covisible),
+                     None if split.unseen is None else store.get_array(split.unseen))
+
+
+def score_split(method: str, split: SplitArtifact, pred: np.ndarray, truth: Truth, protocol: Protocol,
+                model: AlexLpips | None, cfg: EvaluateConfig, store: ArtifactStore,
+                pred_ref: ArtifactRef | None = None) -> SplitScore:
+    """Per-frame metrics and error maps of ``pred``; ``pred_ref`` when the predictions are already stored."""
     frames = []
-    for i, item in enumerate(item_ids):
-        metrics = frame_metrics(pred[i], gt[i], protocol, None if covisible is None else covisible[i],
-                                None if unseen is None else unseen[i], "unseen", model)
-        png = store.put_bytes(error_map_png(pred[i], gt[i], cfg.error_map_max), MediaType.PNG, f"error map {item}")
-        frames.append(FrameScore(item_id=item, time_id=time_ids[i], camera_id=camera_ids[i], metrics=metrics,
-                                 error_map=png))
-    return SplitScore(method=method, split=name, width=gt.shape[2], height=gt.shape[1], frames=tuple(frames),
+    for i, item in enumerate(split.item_ids):
+        covisible = None if truth.covisible is None else truth.covisible[i]
+        unseen = None if truth.unseen is None else truth.unseen[i]
+        metrics = frame_metrics(pred[i], truth.rgb[i], protocol, covisible, unseen, "unseen", model)
+        png = store.put_bytes(error_map_png(pred[i], truth.rgb[i], cfg.error_map_max), MediaType.PNG,
+                              f"error map {item}")
+        frames.append(FrameScore(item_id=item, time_id=split.time_ids[i], camera_id=split.camera_ids[i],
+                                 metrics=metrics, error_map=png))
+    return SplitScore(method=method, split=split.name, width=split.width, height=split.height, frames=tuple(frames),
                       mean=mean_metrics([f.metrics for f in frames]),
-                      predictions=store.put_array(pred, f"{name} predictions uint8 [N, H, W, 3]"))
+                      predictions=pred_ref or store.put_array(pred, f"{split.name} predictions uint8 [N, H, W, 3]"))
 
 
 PASTEL, FIT_ONLY = "pastel", "4DGS fit only (no prior)"
@@ -84,23 +102,23 @@ def evaluate_stage(scene: SceneArtifact, panorama: PanoramaArtifact, rendered: R
     start = time.perf_counter()
     protocol = get_protocol(cfg.protocol)
     model, reason = lpips_or_reason(cfg)
-    methods: dict[str, dict[str, np.ndarray]] = {}
+    # method -> split -> (predictions, their store ref when the render stage stored them)
+    methods: dict[str, dict[str, tuple[np.ndarray, ArtifactRef | None]]] = {}
     if rendered is not None:
         for key, label in (("refined", PASTEL), ("fit", FIT_ONLY)):
-            methods[label] = {n: store.get_array(r) for n, r in rendered.predictions.get(key, {}).items()}
+            methods[label] = {n: (store.get_array(r), r) for n, r in rendered.predictions.get(key, {}).items()}
     warp_label = f"warp + {prior.backend} prior"
-    methods[warp_label] = {n: refined for n, (_, refined) in predict_splits(scene, panorama, cfg.splits, expand,
-                                                                            prior, store).items()}
+    methods[warp_label] = {n: (refined, None) for n, (_, refined) in predict_splits(scene, panorama, cfg.splits,
+                                                                                    expand, prior, store).items()}
+    truths = {n: Truth.load(scene.splits[n], store) for n in cfg.splits
+              if n in scene.splits and scene.splits[n].rgb is not None}
     scores = []
     for method, per_split in methods.items():
         for name in cfg.splits:
-            split = scene.splits.get(name)
-            if name not in per_split or split is None or split.rgb is None:
-                continue
-            scores.append(score_split(
-                method, name, per_split[name], store.get_array(split.rgb), split.item_ids, split.time_ids,
-                split.camera_ids, protocol, None if split.covisible is None else store.get_array(split.covisible),
-                None if split.unseen is None else store.get_array(split.unseen), model, cfg, store))
+            if name in per_split and name in truths:
+                pred, ref = per_split[name]
+                scores.append(score_split(method, scene.splits[name], pred, truths[name], protocol, model, cfg,
+                                          store, ref))
     primary = PASTEL if PASTEL in methods else warp_label
     val = next((s for s in scores if s.split == "val" and s.method == primary), None)
     mean_ref = None

@@ -168,8 +168,12 @@ def epoch_sampler(num_views: int, generator: torch.Generator) -> Sampler:
 
 
 @contextlib.contextmanager
-def deterministic() -> Iterator[None]:
-    """``torch.use_deterministic_algorithms(True)`` inside, the caller's setting restored after."""
+def deterministic(device: torch.device) -> Iterator[None]:
+    """``torch.use_deterministic_algorithms(True)`` inside on CPU (CUDA's ``index_add_`` has no deterministic
+    path), the caller's setting restored after."""
+    if device.type != "cpu":
+        yield
+        return
     before = torch.are_deterministic_algorithms_enabled()
     torch.use_deterministic_algorithms(True)
     try:
@@ -184,47 +188,38 @@ def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int,
              sampler: Sampler | None = None) -> GaussianScene:
     """``steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i), in the order of
     ``sampler(step)`` (default: one random permutation per epoch)."""
-    on_cpu = scene.static.means.device.type == "cpu"
-    with deterministic() if on_cpu else contextlib.nullcontext():  # CUDA's index_add_ has no deterministic path
-        return _optimise(scene, views, num_views, cfg, width, height, steps, extent, densify, log, progress,
-                         start_step, sampler)
-
-
-def _optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int, cfg: FitConfig, width: int,
-              height: int, steps: int, extent: float, densify: bool, log: FitLog,
-              progress: Callable[[int, int, dict], None] | None, start_step: int,
-              sampler: Sampler | None) -> GaussianScene:
-    torch.manual_seed(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    optimizer = make_optimizer(scene, cfg, extent)
-    dcfg = DensifyConfig(cfg.grad_threshold, cfg.dense_fraction, cfg.min_opacity, cfg.max_gaussians)
-    device = scene.static.means.device
-    stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
-    sampler = sampler or epoch_sampler(num_views, gen)
-    for group in optimizer.param_groups:
-        group["initial_lr"] = group["lr"]
-    for step in range(start_step, start_step + steps):
-        decay = cfg.lr_position_final ** ((step - start_step) / max(steps - 1, 1))
+    with deterministic(scene.static.means.device):
+        torch.manual_seed(cfg.seed)
+        gen = torch.Generator().manual_seed(cfg.seed)
+        optimizer = make_optimizer(scene, cfg, extent)
+        dcfg = DensifyConfig(cfg.grad_threshold, cfg.dense_fraction, cfg.min_opacity, cfg.max_gaussians)
+        device = scene.static.means.device
+        stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
+        sampler = sampler or epoch_sampler(num_views, gen)
         for group in optimizer.param_groups:
-            if group.get("position"):
-                group["lr"] = group["initial_lr"] * decay
-        view = views(sampler(step))
-        optimizer.zero_grad(set_to_none=True)
-        loss, terms, out = view_loss(scene, view, cfg, width, height)
-        loss.backward()
-        optimizer.step()
-        log.record(step, {"total": float(loss.detach()), **terms})
-        if densify and out.means2d.grad is not None:
-            stats.add(out.means2d.grad[0].detach(), out.radii[0].detach().gt(0).all(-1), width, height)
-            if cfg.densify_from <= step < cfg.densify_until and (step + 1) % cfg.densify_every == 0:
-                n_static = len(scene.static)
-                mean = stats.mean()
-                events = {"step": step}
-                for which, part in (("static", mean[:n_static]), ("dynamic", mean[n_static:])):
-                    events[which] = densify_set(scene, which, part, dcfg, extent, optimizer, gen)
-                events["gaussians"] = len(scene.static) + len(scene.dynamic)
-                log.events.append(events)
-                stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
-        if progress is not None:
-            progress(step + 1 - start_step, steps, terms)
-    return scene
+            group["initial_lr"] = group["lr"]
+        for step in range(start_step, start_step + steps):
+            decay = cfg.lr_position_final ** ((step - start_step) / max(steps - 1, 1))
+            for group in optimizer.param_groups:
+                if group.get("position"):
+                    group["lr"] = group["initial_lr"] * decay
+            view = views(sampler(step))
+            optimizer.zero_grad(set_to_none=True)
+            loss, terms, out = view_loss(scene, view, cfg, width, height)
+            loss.backward()
+            optimizer.step()
+            log.record(step, {"total": float(loss.detach()), **terms})
+            if densify and out.means2d.grad is not None:
+                stats.add(out.means2d.grad[0].detach(), out.radii[0].detach().gt(0).all(-1), width, height)
+                if cfg.densify_from <= step < cfg.densify_until and (step + 1) % cfg.densify_every == 0:
+                    n_static = len(scene.static)
+                    mean = stats.mean()
+                    events = {"step": step}
+                    for which, part in (("static", mean[:n_static]), ("dynamic", mean[n_static:])):
+                        events[which] = densify_set(scene, which, part, dcfg, extent, optimizer, gen)
+                    events["gaussians"] = len(scene.static) + len(scene.dynamic)
+                    log.events.append(events)
+                    stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
+            if progress is not None:
+                progress(step + 1 - start_step, steps, terms)
+        return scene

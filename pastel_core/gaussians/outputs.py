@@ -44,10 +44,6 @@ class RenderConfig(BaseModel):
                                                         "pixel (background.py); False: black.")
 
 
-def nearest_time(train_times: tuple[int, ...], t: int) -> int:
-    return int(np.argmin(np.abs(np.asarray(train_times) - t)))
-
-
 def render_view(model: GaussianScene, t: int, cam_from_world: torch.Tensor, K: torch.Tensor, width: int, height: int,
                 background: PanoramaBackground | None) -> np.ndarray:
     """uint8 [H, W, 3] of one view, over the panorama background when one is given."""
@@ -58,7 +54,7 @@ def render_view(model: GaussianScene, t: int, cam_from_world: torch.Tensor, K: t
     return np.round(rgb.clamp(0, 1).cpu().numpy() * 255).astype(np.uint8)
 
 
-def render_split(model: GaussianScene, split: SplitArtifact, train_times: tuple[int, ...], store: ArtifactStore,
+def render_split(model: GaussianScene, split: SplitArtifact, train: SplitArtifact, store: ArtifactStore,
                  background: PanoramaBackground | None = None) -> np.ndarray:
     device = model.static.means.device
     cams = torch.from_numpy(store.get_array(split.cam_from_world)).float().to(device)
@@ -66,7 +62,7 @@ def render_split(model: GaussianScene, split: SplitArtifact, train_times: tuple[
     out = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
     with torch.no_grad():
         for i, t in enumerate(split.time_ids):
-            out[i] = render_view(model, nearest_time(train_times, t), cams[i], Ks[i], split.width, split.height,
+            out[i] = render_view(model, train.nearest_frame(t), cams[i], Ks[i], split.width, split.height,
                                  background)
     return out
 
@@ -85,7 +81,7 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
                  store: ArtifactStore) -> RenderArtifact:
     start = time.perf_counter()
     background = PanoramaBackground.from_panorama(panorama, store) if cfg.panorama_background else None
-    train_times = scene.splits["train"].time_ids
+    train = scene.splits["train"]
     device = resolve_device(cfg.device)
     models = {"fit": load_scene(fitted.checkpoint, store).to(device),
               "refined": load_scene(refined.checkpoint, store).to(device)}
@@ -98,7 +94,7 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
             if split is None or name == "train":
                 continue
             t0 = time.perf_counter()
-            images = render_split(model, split, train_times, store, background)
+            images = render_split(model, split, train, store, background)
             if method == "refined":
                 render_seconds += time.perf_counter() - t0
                 rendered += len(images)

@@ -62,13 +62,17 @@ def log_alpha_coefficients(means2d: Tensor, conics: Tensor, opacities: Tensor, c
     return torch.stack([constant, a * mx + b * my, c * my + b * mx, -0.5 * a, -b, -0.5 * c], -1)
 
 
-def _alpha(q2: Tensor, monomials_t: Tensor) -> Tensor:
+def _below_alpha_min(dtype: torch.dtype) -> float:
+    """The largest value below 1/255 in ``dtype``: ``threshold`` keeps what is above it, i.e. alpha >= 1/255."""
+    return float(torch.nextafter(torch.tensor(ALPHA_MIN, dtype=dtype), torch.tensor(0.0, dtype=dtype)))
+
+
+def _alpha(q2: Tensor, monomials_t: Tensor, below: float) -> Tensor:
     """[B, L, P] alpha = min(0.999, 2^E2) from [B, L, 6] log2-alpha coefficients, zero below 1/255.
 
     ``exp2`` with coefficients pre-scaled by 1 / ln 2 is about 3x faster than torch's ``exp`` here.
     """
     alpha = torch.matmul(q2, monomials_t).clamp_(EXP_FLOOR / LN2, math.log2(ALPHA_MAX)).exp2_()
-    below = float(torch.nextafter(torch.tensor(ALPHA_MIN, dtype=q2.dtype), torch.tensor(0.0, dtype=q2.dtype)))
     return torch.nn.functional.threshold_(alpha, below, 0.0)  # keeps alpha >= 1/255
 
 
@@ -101,6 +105,7 @@ class _Composite(torch.autograd.Function):
         dtype = q_pairs.dtype
         q_all = torch.cat([q_pairs, q_pairs.new_tensor([[PAD_LOG_ALPHA, 0, 0, 0, 0, 0]])]) / LN2
         f_all = _with_ones(feat_pairs)
+        below = _below_alpha_min(dtype)
         monomials_t = pixel_monomials(tile, q_pairs).T.contiguous()  # [6, P]
         out = q_pairs.new_zeros(num_tiles, tile * tile, f_all.shape[1])
         saved = []
@@ -113,7 +118,7 @@ class _Composite(torch.autograd.Function):
             for index, rows in enumerate(block.rows):
                 l0 = index * chunk
                 t_start = t_run[:rows]
-                alpha = _alpha(q[:rows, l0:l0 + chunk], monomials_t)
+                alpha = _alpha(q[:rows, l0:l0 + chunk], monomials_t, below)
                 weight, t_after, _ = _weights(alpha, t_start)
                 t_last = t_after[:, -1]
                 acc[:rows].baddbmm_(f_t[:rows, :, l0:l0 + chunk], weight)
@@ -125,18 +130,17 @@ class _Composite(torch.autograd.Function):
             out[block.tiles] = acc.transpose(1, 2)
             saved.append(chunks)
         ctx.blocks, ctx.saved, ctx.chunk, ctx.tile = blocks, saved, chunk, tile
-        ctx.save_for_backward(feat_pairs)
+        ctx.save_for_backward(f_all)
         return out
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_out: Tensor):
-        (feat_pairs,) = ctx.saved_tensors
-        num_pairs = len(feat_pairs)
-        f_all = _with_ones(feat_pairs)
-        monomials_t = pixel_monomials(ctx.tile, feat_pairs).T.contiguous()  # [6, P]
-        grad_q = feat_pairs.new_zeros(num_pairs + 1, 6)
-        grad_f = feat_pairs.new_zeros(num_pairs + 1, f_all.shape[1])
+        (f_all,) = ctx.saved_tensors  # [K + 1, F + 1]: features, ones, and the padding row
+        num_pairs = len(f_all) - 1
+        monomials_t = pixel_monomials(ctx.tile, f_all).T.contiguous()  # [6, P]
+        grad_q = f_all.new_zeros(num_pairs + 1, 6)
+        grad_f = f_all.new_zeros(num_pairs + 1, f_all.shape[1])
         for block, chunks in zip(ctx.blocks, ctx.saved, strict=True):
             g_t = grad_out[block.tiles].transpose(1, 2).contiguous()  # [B, F + 1, P]
             f = f_all[block.pairs]  # [B, L, F + 1]

@@ -5,7 +5,9 @@ Only sets what the user has not set, so ``PREFECT_API_URL`` pointing at a
 real server, or any other override, wins.
 """
 
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 DEFAULT_WORK_DIR = Path(".pastel")
@@ -35,6 +37,9 @@ def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
         "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_BATCH_SIZE": "200",
         "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_READ_BATCH_SIZE": "50",
         "PREFECT_TASKS_RUNNER_THREAD_POOL_MAX_WORKERS": "4",
+        # Heavy stages of a dataset job wait on a global concurrency limit; the embedded server tells a waiter
+        # to retry after min(average slot occupancy, this): 30 s by default, minutes lost per scene on CPU.
+        "PREFECT_SERVER_CONCURRENCY_MAXIMUM_CONCURRENCY_SLOT_WAIT_SECONDS": "2",
         # Compiled Numba kernels (pastel_core.panorama.kernels) are cached here, not next to an
         # installed package (often read-only) nor in $HOME; numba reads it at import.
         "NUMBA_CACHE_DIR": str(work_dir / "cache" / "numba"),
@@ -46,3 +51,29 @@ def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
             applied[key] = value
     Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)
     return applied
+
+
+@contextlib.contextmanager
+def shared_server() -> Iterator[str | None]:
+    """One local Prefect server for this process and every worker it starts.
+
+    Without it, each worker process of the embedded mode starts its own
+    temporary server on the same database (7-10 s each, lock contention;
+    shared/notes/prefect.md, sec. 5). A ``PREFECT_API_URL`` already set (a real
+    server) is used as is. Yields the API URL.
+    """
+    if os.environ.get("PREFECT_API_URL"):
+        yield os.environ["PREFECT_API_URL"]
+        return
+    from prefect.server.api.server import SubprocessASGIServer
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    server = SubprocessASGIServer()
+    server.start()
+    os.environ["PREFECT_API_URL"] = server.api_url
+    try:
+        with temporary_settings({PREFECT_API_URL: server.api_url}):
+            yield server.api_url
+    finally:
+        os.environ.pop("PREFECT_API_URL", None)
+        server.stop()

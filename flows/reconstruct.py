@@ -28,9 +28,13 @@ from tasks.trajectory import trajectory
 @flow(name="reconstruct-scene", flow_run_name="scene-{scene.name}", validate_parameters=True)
 def reconstruct_scene(
     scene: Path, out: Path, store: StoreSpec, params: ReconstructParams = ReconstructParams(),  # noqa: B008
+    heavy_limit: str | None = None,
 ) -> RunReport:
-    """Reconstruct one scene; writes ``out/report.json`` and ``out/stages/*.json``."""
-    runner = StageRunner(store, out)
+    """Reconstruct one scene; writes ``out/report.json`` and ``out/stages/*.json``.
+
+    ``heavy_limit``: a Prefect global concurrency limit the heavy stages take a slot of (a dataset job's).
+    """
+    runner = StageRunner(store, out, heavy_limit)
     source = None
     try:
         source = describe_scene(scene)
@@ -39,7 +43,7 @@ def reconstruct_scene(
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
         expanded = runner.run("expand", expand, scene_artifact, plan, params.expand, store)
         refined_videos = runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)
-        fitted = runner.run("fit", fit, scene_artifact, params.fit, params.expand, store)
+        fitted = runner.run("fit", fit, scene_artifact, params.fit, params.expand.cloud_only(), store)
         refined = runner.run("refine", refine, scene_artifact, fitted, plan, expanded, refined_videos, params.fit,
                              params.refine, store)
         rendered = runner.run("render", render, scene_artifact, fitted, refined, plan, pano, params.render, store)

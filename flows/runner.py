@@ -17,8 +17,10 @@ from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
 from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.jobs.dataset import headline_metrics
 from pastel_core.stages import stage_code_version
 from tasks.caching import bind_to_store
+from tasks.slots import stage_times
 
 
 def _refs(manifest: BaseModel) -> list:
@@ -26,7 +28,7 @@ def _refs(manifest: BaseModel) -> list:
     return refs() if callable(refs) else []
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0] if text else ''}"
 
@@ -34,8 +36,10 @@ def _one_line(exc: BaseException) -> str:
 class StageRunner:
     """Runs a scene's stages in order and writes the run folder."""
 
-    def __init__(self, store: StoreSpec, out_dir: Path) -> None:
+    def __init__(self, store: StoreSpec, out_dir: Path, heavy_limit: str | None = None) -> None:
         self.store_spec = store
+        self.heavy_limit = heavy_limit
+        self.metrics: dict[str, float | None] = {}
         self.store = ArtifactStore(store)
         self.out_dir = Path(out_dir)
         self.records: list[StageRecord] = []
@@ -46,30 +50,38 @@ class StageRunner:
         """Run one stage task; returns its manifest or raises its error."""
         logger = get_run_logger()
         start = time.perf_counter()
-        state = bind_to_store(task, stage, self.store_spec)(*args, return_state=True)
-        cache_hit = state.name == "Cached"
-        try:
-            manifest = state.result()
-            if cache_hit and not all(self.store.is_intact(r) for r in _refs(manifest)):
-                logger.warning("stage %s: cached result points to missing or altered files; re-running", stage)
-                state = bind_to_store(task, stage, self.store_spec, refresh=True)(*args, return_state=True)
-                cache_hit = False
-                manifest = state.result()
-        except Exception as exc:
-            self.records.append(StageRecord(
-                name=stage, status=StageStatus.FAILED, seconds=time.perf_counter() - start, cache_hit=False,
-                code_version=stage_code_version(stage), error=_one_line(exc)))
-            raise
+        with stage_times(self.heavy_limit) as times:
+            try:
+                manifest, cache_hit = self._run_task(stage, task, args)
+            except Exception as exc:
+                self.records.append(StageRecord(
+                    name=stage, status=StageStatus.FAILED, seconds=time.perf_counter() - start, cache_hit=False,
+                    code_version=stage_code_version(stage), error=one_line(exc), queued_seconds=sum(times.waits),
+                    compute_seconds=sum(times.compute)))
+                raise
         self._copy_figures(stage, manifest)
         rel = f"stages/{stage}.json"
         atomic_write_text(self.out_dir / rel, json.dumps(manifest.model_dump(mode="json"), indent=2, sort_keys=True))
         self.records.append(StageRecord(
             name=stage, status=StageStatus.CACHED if cache_hit else StageStatus.COMPLETED,
             seconds=time.perf_counter() - start, cache_hit=cache_hit, manifest=rel,
-            code_version=stage_code_version(stage)))
+            code_version=stage_code_version(stage), queued_seconds=sum(times.waits),
+            compute_seconds=sum(times.compute)))
         logger.info("stage %s: %s in %.2f s", stage, "cached" if cache_hit else "completed",
                     time.perf_counter() - start)
         return manifest
+
+    def _run_task(self, stage: str, task: Task, args: tuple) -> tuple[Any, bool]:
+        """(manifest, cache hit); a cached manifest whose files are damaged is recomputed."""
+        state = bind_to_store(task, stage, self.store_spec)(*args, return_state=True)
+        cache_hit = state.name == "Cached"
+        manifest = state.result()
+        if cache_hit and not all(self.store.is_intact(r) for r in _refs(manifest)):
+            get_run_logger().warning("stage %s: cached result points to missing or altered files; re-running", stage)
+            state = bind_to_store(task, stage, self.store_spec, refresh=True)(*args, return_state=True)
+            cache_hit = False
+            manifest = state.result()
+        return manifest, cache_hit
 
     def _copy_figures(self, stage: str, manifest: BaseModel) -> None:
         """The stage's PNG figures, copied into ``OUT/figures/<stage>-<name>.png``."""
@@ -79,6 +91,7 @@ class StageRunner:
     def export_metrics(self, scores: EvaluationArtifact) -> None:
         """``OUT/metrics.md`` (the table), ``OUT/mean_metrics_dict.json`` and
         ``OUT/error_maps/<method>/<split>/*.png``."""
+        self.metrics = headline_metrics(scores)
         atomic_write_text(self.out_dir / "metrics.md", scores.table_markdown + "\n")
         if scores.mean_metrics is not None:
             atomic_write_bytes(self.out_dir / "mean_metrics_dict.json", self.store.get_bytes(scores.mean_metrics))
@@ -95,7 +108,7 @@ class StageRunner:
             store_root=str(self.store_spec.root), pastel_version=pastel_core.__version__,
             started_at=self.started_at, seconds=time.perf_counter() - self.started,
             status="failed" if failed else "completed", stages=tuple(self.records),
-            params=params.model_dump(mode="json"),
+            params=params.model_dump(mode="json"), metrics=self.metrics,
         )
         atomic_write_text(self.out_dir / "report.json",
                           json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))

@@ -48,3 +48,7 @@ class StageError(PastelError):
 
 class BackendError(PastelError, RuntimeError):
     """A compute backend that was asked for cannot run here (no CUDA, package missing)."""
+
+
+class ConfigError(PastelError, ValueError):
+    """A configuration value or file is invalid (names the key or file and what was expected)."""

@@ -14,13 +14,15 @@ from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.prior.stage import PriorConfig
 from tasks.caching import stage_cache_policy
 from tasks.publish import artifact_key
+from tasks.slots import stage_body
 
 
 @task(name="evaluate", cache_policy=stage_cache_policy("evaluate"), persist_result=True, result_serializer="json")
 def evaluate(scene: SceneArtifact, pano: PanoramaArtifact, rendered: RenderArtifact | None, cfg: EvaluateConfig,
              expand_cfg: ExpandConfig, prior_cfg: PriorConfig, store: StoreSpec) -> EvaluationArtifact:
     """Per-frame metrics, error maps, mean_metrics_dict.json; the table as a Prefect markdown artifact."""
-    result = evaluate_stage(scene, pano, rendered, cfg, expand_cfg, prior_cfg, ArtifactStore(store))
+    with stage_body():
+        result = evaluate_stage(scene, pano, rendered, cfg, expand_cfg, prior_cfg, ArtifactStore(store))
     if TaskRunContext.get() is not None:
         create_markdown_artifact(markdown=result.table_markdown, key=artifact_key("metrics", scene.source.name),
                                  description=f"{cfg.protocol} metrics of {scene.source.name}")

@@ -10,9 +10,11 @@ from pastel_core.gaussians.fit import FitConfig
 from pastel_core.gaussians.stage import fit_stage
 from tasks.caching import stage_cache_policy
 from tasks.progress import StageProgress
+from tasks.slots import stage_body
 
 
 @task(name="fit", cache_policy=stage_cache_policy("fit"), persist_result=True, result_serializer="json")
 def fit(scene: SceneArtifact, cfg: FitConfig, expand_cfg: ExpandConfig, store: StoreSpec) -> GaussianSceneArtifact:
     """Checkpoint, loss curves and statistics of the fit."""
-    return fit_stage(scene, cfg, expand_cfg, ArtifactStore(store), StageProgress("fit", scene.source.name))
+    with stage_body(heavy=True):
+        return fit_stage(scene, cfg, expand_cfg, ArtifactStore(store), StageProgress("fit", scene.source.name))

@@ -6,10 +6,12 @@ from pastel_core.artifacts.models import SceneArtifact, SceneSource
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from tasks.caching import stage_cache_policy
+from tasks.slots import stage_body
 
 
 @task(name="ingest", cache_policy=stage_cache_policy("ingest"), persist_result=True,
       result_serializer="json")
 def ingest(source: SceneSource, cfg: IngestConfig, store: StoreSpec) -> SceneArtifact:
     """Validate the scene and store it as arrays in pastel's conventions."""
-    return ingest_scene(source, cfg, ArtifactStore(store))
+    with stage_body():
+        return ingest_scene(source, cfg, ArtifactStore(store))

@@ -7,9 +7,11 @@ from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
 from tasks.caching import stage_cache_policy
+from tasks.slots import stage_body
 
 
 @task(name="panorama", cache_policy=stage_cache_policy("panorama"), persist_result=True, result_serializer="json")
 def panorama(scene: SceneArtifact, cfg: PanoramaConfig, store: StoreSpec) -> PanoramaArtifact:
     """Spherical centre, equirectangular projection, frame counts and M_t hulls."""
-    return build_panorama_stage(scene, cfg, ArtifactStore(store))
+    with stage_body():
+        return build_panorama_stage(scene, cfg, ArtifactStore(store))

@@ -10,10 +10,12 @@ from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.prior.stage import PriorConfig, refine_trajectories_stage
 from tasks.caching import stage_cache_policy
+from tasks.slots import stage_body
 
 
 @task(name="prior", cache_policy=stage_cache_policy("prior"), persist_result=True, result_serializer="json")
 def prior(scene: SceneArtifact, pano: PanoramaArtifact, plan: TrajectoryArtifact, expanded: ExpandArtifact,
           cfg: PriorConfig, store: StoreSpec) -> PriorArtifact:
     """Every trajectory's refined video and its preview."""
-    return refine_trajectories_stage(scene, pano, plan, expanded, cfg, ArtifactStore(store))
+    with stage_body(heavy=True):
+        return refine_trajectories_stage(scene, pano, plan, expanded, cfg, ArtifactStore(store))

@@ -12,11 +12,13 @@ from pastel_core.gaussians.fit import FitConfig
 from pastel_core.gaussians.refine import RefineConfig, refine_stage
 from tasks.caching import stage_cache_policy
 from tasks.progress import StageProgress
+from tasks.slots import stage_body
 
 
 @task(name="refine", cache_policy=stage_cache_policy("refine"), persist_result=True, result_serializer="json")
 def refine(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: TrajectoryArtifact, expanded: ExpandArtifact,
            refined: PriorArtifact, fit_cfg: FitConfig, cfg: RefineConfig, store: StoreSpec) -> GaussianSceneArtifact:
     """The refined checkpoint, its loss curves and the mask statistics."""
-    return refine_stage(scene, fitted, plan, expanded, refined, fit_cfg, cfg, ArtifactStore(store),
-                        StageProgress("refine", scene.source.name))
+    with stage_body(heavy=True):
+        return refine_stage(scene, fitted, plan, expanded, refined, fit_cfg, cfg, ArtifactStore(store),
+                            StageProgress("refine", scene.source.name))

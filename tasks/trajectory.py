@@ -10,6 +10,7 @@ from pastel_core.trajectory.config import TrajectoryConfig
 from pastel_core.trajectory.stage import plan_trajectories_stage
 from tasks.caching import stage_cache_policy
 from tasks.publish import publish_figures
+from tasks.slots import stage_body
 
 
 @task(name="trajectory", cache_policy=stage_cache_policy("trajectory"), persist_result=True,
@@ -18,6 +19,7 @@ def trajectory(scene: SceneArtifact, pano: PanoramaArtifact, cfg: TrajectoryConf
                store: StoreSpec) -> TrajectoryArtifact:
     """Start cameras, novel cameras, SLERP trajectories, coverage and figures."""
     artifact_store = ArtifactStore(store)
-    plan = plan_trajectories_stage(scene, pano, cfg, artifact_store)
+    with stage_body():
+        plan = plan_trajectories_stage(scene, pano, cfg, artifact_store)
     publish_figures("trajectory", scene.source.name, plan.figures, artifact_store)
     return plan

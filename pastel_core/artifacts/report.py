@@ -26,6 +26,10 @@ class StageRecord(BaseModel):
     manifest: str | None = Field(None, description="Path of the stage's manifest JSON, relative to the run folder.")
     code_version: str = Field(description="Digest of the stage's pastel_core code (part of its cache key).")
     error: str | None = Field(None, description="One-line reason when the stage failed.")
+    queued_seconds: float = Field(0.0, ge=0, description="Part of the wall time spent waiting for a concurrency "
+                                                         "slot (heavy stages of a dataset job).")
+    compute_seconds: float = Field(0.0, ge=0, description="Part of the wall time spent in the stage's pastel_core "
+                                                          "function (0 for a cache hit); the rest is orchestration.")
 
 
 class RunReport(BaseModel):
@@ -43,3 +47,7 @@ class RunReport(BaseModel):
     status: Literal["completed", "failed"] = Field(description="Overall status.")
     stages: tuple[StageRecord, ...] = Field(description="Stages in pipeline order.")
     params: dict = Field(description="The ReconstructParams used, as JSON.")
+    metrics: dict[str, float | None] = Field(
+        default_factory=dict, description="Headline metrics of the primary method: its val means (DyCheck keys: "
+                                          "psnr, ssim, lpips, mpsnr, mssim, mlpips) and its beyond means prefixed "
+                                          "beyond_.")

@@ -38,8 +38,9 @@ def warp_split(split: SplitArtifact, train: SplitArtifact, frames: Frames, stati
     for i, t in enumerate(split.time_ids):
         source = train.nearest_frame(t)
         if cached is None or cached[0] != source:
-            cached = (source, moving_points(frames, source))
-        view = splat_view(SplatPoints.concat([static, cached[1]]), torch.from_numpy(cams[i]),
+            cached = (source, moving_points(frames, source, static_too=not cfg.merge_static))
+        points = SplatPoints.concat([static, cached[1]]) if cfg.merge_static else cached[1]
+        view = splat_view(points, torch.from_numpy(cams[i]),
                           torch.from_numpy(Ks[i]), split.width, split.height, cfg)
         rgb[i], valid[i] = view.rgb.numpy(), view.valid.numpy()
     return WarpedSplit(rgb, valid)

@@ -56,12 +56,14 @@ def auto_voxel_size(frames: Frames, pixels: float) -> float:
     return pixels * depth / focal
 
 
-def _frame_points(frames: Frames, t: int, moving: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _frame_points(frames: Frames, t: int, moving: bool | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World points (float64), colours (uint8) and pixel footprints ``z / f`` (metres) of frame t's
-    static or moving valid pixels."""
+    static (``moving=False``), moving (True) or all (None) valid pixels."""
     depth = np.array(frames.depth_m[t], dtype=np.float32)  # a copy: torch wants writable memory
     select = depth > 0
-    if frames.dynamic_mask is not None:
+    if moving is None:
+        pass
+    elif frames.dynamic_mask is not None:
         mask = np.asarray(frames.dynamic_mask[t], dtype=bool)
         select &= mask if moving else ~mask
     elif moving:
@@ -104,9 +106,10 @@ def merge_static_cloud(
     return points, StaticCloudStats(total, after_voxels, len(xyz), voxel_size_m)
 
 
-def moving_points(frames: Frames, t: int) -> SplatPoints:
-    """Frame t's moving points; each stands for its source pixel's footprint ``z / f``."""
-    p, c, footprint = _frame_points(frames, t, moving=True)
+def moving_points(frames: Frames, t: int, static_too: bool = False) -> SplatPoints:
+    """Frame t's moving points (``static_too``: all its points); each stands for its source pixel's
+    footprint ``z / f``."""
+    p, c, footprint = _frame_points(frames, t, moving=None if static_too else True)
     return SplatPoints(torch.from_numpy(p.astype(np.float32)), torch.from_numpy(c.copy()),
                        torch.from_numpy(footprint.astype(np.float32)))
 

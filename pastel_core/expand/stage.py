@@ -32,6 +32,14 @@ class ExpandConfig(BaseModel):
     max_footprint_px: int = Field(3, ge=0, le=8, description="Largest splat half-width in pixels.")
     chunk_frames: int = Field(16, ge=1, description="Frames merged at once (bounds memory).")
     preview_fps: float = Field(10.0, gt=0, description="Frame rate of the MP4 previews.")
+    merge_static: bool = Field(True, description="Eq. 8: warp the static points of all frames; False: only frame "
+                                                 "t_l's own points (Table 4, 'w/o view expansion').")
+
+    def cloud_only(self) -> "ExpandConfig":
+        """This config with every field the merged static cloud does not read at its default: what the fit
+        stage receives, so varying the view expansion never re-runs the fit."""
+        cloud = ("voxel_size_m", "voxel_pixels", "outlier_neighbours", "outlier_std_ratio", "chunk_frames")
+        return ExpandConfig(**{name: getattr(self, name) for name in cloud})
 
 
 def load_frames(scene: SceneArtifact, store: ArtifactStore) -> Frames:
@@ -81,8 +89,8 @@ def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, c
         depth = np.zeros(shape, np.float32)
         for step, t in enumerate(record.source_frames):
             if t != moving_t:
-                moving_t, moving = t, moving_points(frames, t)
-            points = SplatPoints.concat([static, moving])
+                moving_t, moving = t, moving_points(frames, t, static_too=not cfg.merge_static)
+            points = SplatPoints.concat([static, moving]) if cfg.merge_static else moving
             view = splat_view(points, poses[step], Ks[step], record.width_px, record.height_px, cfg)
             rgb[step], valid[step], depth[step] = view.rgb.numpy(), view.valid.numpy(), view.depth_m.numpy()
             splatted += len(points.points_in_world)

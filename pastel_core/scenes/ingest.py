@@ -13,6 +13,7 @@ from pastel_core.fileio import dycheck as reader
 from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.scenes.dycheck import DYCHECK_EVAL_FACTOR, SplitCameras, open_dycheck
+from pastel_core.scenes.perturb import perturb_training_estimates
 
 
 class IngestConfig(BaseModel):
@@ -24,6 +25,11 @@ class IngestConfig(BaseModel):
     splits: tuple[str, ...] = Field(("train", "val", "beyond"),
                                     description="Splits to ingest; 'train' is required, others when present.")
     require_depth: bool = Field(True, description="Fail when the training frames have no depth maps.")
+    depth_noise_std: float = Field(0.0, ge=0, le=1, description="Robustness study: relative Gaussian noise on the "
+                                                                "training depth (0.01 = 1%).")
+    pose_noise_deg: float = Field(0.0, ge=0, le=90, description="Robustness study: Gaussian noise (std, degrees "
+                                                                "per axis) on the training camera orientations.")
+    noise_seed: int = Field(0, description="Seed of the simulated estimation noise.")
 
 
 def _stack_rgb(store: ArtifactStore, root: Path, factor: int, cams: SplitCameras):
@@ -112,5 +118,6 @@ def ingest_dycheck(source: SceneSource, cfg: IngestConfig, store: ArtifactStore)
 
 
 def ingest_scene(source: SceneSource, cfg: IngestConfig, store: ArtifactStore) -> SceneArtifact:
-    """Ingest any supported scene kind (today: DyCheck layout)."""
-    return {SceneKind.DYCHECK: ingest_dycheck}[source.kind](source, cfg, store)
+    """Ingest any supported scene kind (today: DyCheck layout), with the configured simulated noise."""
+    scene = {SceneKind.DYCHECK: ingest_dycheck}[source.kind](source, cfg, store)
+    return perturb_training_estimates(scene, cfg.depth_noise_std, cfg.pose_noise_deg, cfg.noise_seed, store)

@@ -24,6 +24,8 @@ class TrajectoryConfig(BaseModel):
     num_directions: int = Field(8, ge=1, le=64, description="M evenly spaced directions (paper, Sec. 4.1: M = 8).")
     num_steps: int = Field(49, ge=2, description="L views per trajectory (paper: 49, after TrajectoryCrafter).")
     source_schedule: SourceSchedule = Field(SourceSchedule.VIDEO, description="Which input frame each step shows.")
+    align: bool = Field(True, description="Eq. 7: interpolate from each frame's camera to the target; False: every "
+                                          "step jumps to the target (Table 4, 'w/o trajectory alignment').")
     num_random: int = Field(100, ge=1, description="Random candidates of the cartesian-topk baseline (paper: 100).")
     seed: int = Field(0, description="Seed of the cartesian-topk baseline.")
     compare_baselines: bool = Field(True, description="Also plan both baselines and report their coverage.")

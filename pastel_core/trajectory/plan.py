@@ -111,23 +111,27 @@ def source_schedule(num_frames: int, num_steps: int, schedule: SourceSchedule, s
 
 
 def interpolate_trajectory(
-    cam_from_world: Float[Tensor, "T 4 4"], target: Float[Tensor, "4 4"], frames: tuple[int, ...]
+    cam_from_world: Float[Tensor, "T 4 4"], target: Float[Tensor, "4 4"], frames: tuple[int, ...], align: bool = True,
 ) -> Float[Tensor, "L 4 4"]:
-    """Eq. 7: step l between frame t_l's camera and the target, theta_l = l / (L - 1)."""
-    theta = torch.linspace(0.0, 1.0, len(frames), dtype=_F64)
+    """Eq. 7: step l between frame t_l's camera and the target, theta_l = l / (L - 1).
+
+    ``align=False`` is the ablation without trajectory alignment: theta_l = 1, every step is the target camera,
+    an abrupt jump away from the video's viewpoint.
+    """
+    theta = torch.linspace(0.0, 1.0, len(frames), dtype=_F64) if align else torch.ones(len(frames), dtype=_F64)
     return interpolate_cam_from_world(cam_from_world[list(frames)], target, theta)
 
 
 def plan_panorama(
     cam_from_world: Float[Tensor, "T 4 4"], geo: PanoramaGeometry, num_directions: int, num_steps: int,
-    schedule: SourceSchedule,
+    schedule: SourceSchedule, align: bool = True,
 ) -> list[PlannedTrajectory]:
-    """PASTEL's M trajectories."""
+    """PASTEL's M trajectories (``align``: see ``interpolate_trajectory``)."""
     out = []
     for d in directions(num_directions):
         c_m = start_frame(geo.hulls, d, geo.width, geo.height)
         target = novel_camera(cam_from_world[c_m], geo, d)
         frames = source_schedule(len(cam_from_world), num_steps, schedule, c_m)
         out.append(PlannedTrajectory((float(d[0]), float(d[1])), c_m,
-                                     interpolate_trajectory(cam_from_world, target, frames), frames, c_m))
+                                     interpolate_trajectory(cam_from_world, target, frames, align), frames, c_m))
     return out

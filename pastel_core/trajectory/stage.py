@@ -56,7 +56,8 @@ class _Planner:
     def plan(self, method: TrajectoryMethod) -> list[PlannedTrajectory]:
         cfg = self.cfg
         if method is TrajectoryMethod.PANORAMA:
-            return plan_panorama(self.cam_from_world, self.geo, cfg.num_directions, cfg.num_steps, cfg.source_schedule)
+            return plan_panorama(self.cam_from_world, self.geo, cfg.num_directions, cfg.num_steps, cfg.source_schedule,
+                                cfg.align)
         if method is TrajectoryMethod.LINEAR:
             return plan_linear(self.cam_from_world, self.geo, cfg.num_directions, cfg.num_steps, cfg.source_schedule)
         candidates = random_cartesian(self.cam_from_world, self.geo, cfg.num_random, cfg.num_steps,

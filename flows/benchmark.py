@@ -1,0 +1,62 @@
+"""``benchmark``: the nightly DyCheck / Kubric-4D benchmark.
+
+Runs a dataset with a fixed preset through ``reconstruct_dataset``, then
+compares the dataset means with the previous night's record and with the
+paper's table, flags regressions beyond a tolerance, writes tonight's record
+into the history folder and publishes the comparison as a Markdown artifact.
+Its deployment's cron schedule is in ``deploy/prefect.yaml``.
+"""
+
+import datetime as dt
+import json
+from pathlib import Path
+from typing import Literal
+
+from prefect import flow, get_run_logger
+from prefect.artifacts import create_markdown_artifact
+
+import pastel_core
+from flows.dataset import reconstruct_dataset
+from pastel_core.artifacts.jobs import BenchmarkRecord
+from pastel_core.fileio.atomic import atomic_write_text
+from pastel_core.fileio.store import StoreSpec
+from pastel_core.jobs.benchmark import (
+    DEFAULT_TOLERANCE,
+    benchmark_markdown,
+    history_folder,
+    make_record,
+    previous_record,
+)
+from pastel_core.jobs.dataset import DatasetJobConfig
+from pastel_core.jobs.presets import preset_params
+from tasks.publish import artifact_key
+
+
+@flow(name="benchmark", flow_run_name="benchmark-{dataset}-{preset}", validate_parameters=True)
+def benchmark(
+    root: Path, out: Path, store: StoreSpec,
+    dataset: Literal["dycheck", "kubric4d", "nsff", "synthetic"] = "dycheck",
+    preset: str = "default",
+    history: Path | None = None,
+    tolerance: dict[str, float] | None = None,
+    job: DatasetJobConfig = DatasetJobConfig(),  # noqa: B008
+) -> BenchmarkRecord:
+    """Tonight's record (also written to ``history/<dataset>-<preset>/<UTC time>.json``)."""
+    logger = get_run_logger()
+    params = preset_params(preset)
+    folder = history_folder(history or Path(out) / "history", dataset, preset)
+    previous = previous_record(folder)
+    now = dt.datetime.now(dt.UTC)
+    summary = reconstruct_dataset(root=root, out=Path(out) / "runs", store=store, params=params, job=job)
+    record = make_record(dataset, preset, params.model_dump(mode="json"), pastel_core.__version__,
+                         now.isoformat(timespec="seconds"), summary, previous,
+                         {**DEFAULT_TOLERANCE, **(tolerance or {})})
+    atomic_write_text(folder / f"{now.strftime('%Y%m%dT%H%M%S.%fZ')}.json",
+                      json.dumps(record.model_dump(mode="json"), indent=2, sort_keys=True))
+    markdown = benchmark_markdown(record, previous[1] if previous else None)
+    atomic_write_text(Path(out) / "benchmark.md", markdown)
+    create_markdown_artifact(markdown=markdown, key=artifact_key("benchmark", dataset, preset),
+                             description=f"nightly {dataset} benchmark ({preset})")
+    for c in record.regressions:
+        logger.warning("regression: %s %.4f -> %.4f", c.metric, c.previous, c.current)
+    return record

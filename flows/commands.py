@@ -1,0 +1,204 @@
+"""What each ``pastel`` sub-command does (the parser is ``flows/cli.py``)."""
+
+import argparse
+import contextlib
+import json
+import logging
+import sys
+from pathlib import Path
+
+from flows.console import log_file_path, print_table, progress_bars, route_logs, stderr
+from flows.environment import configure_prefect, shared_server, work_dir_from_env
+from pastel_core.fileio.store import StoreSpec
+
+_log_path: Path | None = None
+
+
+def current_log_path() -> Path | None:
+    """The log file of this command (None before Prefect is set up)."""
+    return _log_path
+
+
+def _setup(args: argparse.Namespace, command: str) -> tuple[Path, StoreSpec]:
+    """Prefect configured and imported, logs routed; returns (work folder, store)."""
+    global _log_path
+    work = work_dir_from_env(args.work)
+    configure_prefect(work, verbose=args.verbose or args.debug)
+    import prefect  # noqa: F401  (configures logging)
+
+    _log_path = log_file_path(work, command)
+    level = logging.DEBUG if args.debug else logging.INFO if args.verbose else logging.CRITICAL
+    route_logs(_log_path, level)
+    return work, StoreSpec(root=(args.store or work / "store").resolve())
+
+
+def _params(args: argparse.Namespace):
+    from pastel_core.jobs.presets import preset_params
+    from pastel_core.params import load_params
+
+    return load_params(args.config, tuple(args.assignments), base=preset_params(args.preset))
+
+
+def _job(args: argparse.Namespace):
+    from pastel_core.jobs.dataset import DatasetJobConfig
+
+    return DatasetJobConfig(scenes_at_once=args.scenes_at_once, heavy_at_once=args.heavy_at_once,
+                            heavy_limit=args.heavy_limit, only=tuple(args.only), workers=args.workers)
+
+
+def _progress(args: argparse.Namespace):
+    return progress_bars(enabled=not args.no_progress and stderr.is_terminal)
+
+
+def _print_report(report, out: Path) -> None:
+    rows = [{"stage": s.name, "status": s.status.value, "seconds": f"{s.seconds:.2f}", "error": s.error or ""}
+            for s in report.stages]
+    print_table(f"{report.scene}: {report.status} in {report.seconds:.1f} s", rows)
+    if (out / "metrics.md").exists():
+        print("\n" + (out / "metrics.md").read_text())
+    print(f"report: {out / 'report.json'}")
+
+
+def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
+    params = _params(args)
+    work, store = _setup(args, "run")
+    from flows.reconstruct import reconstruct_scene
+
+    with _progress(args):
+        report = reconstruct_scene(scene=scene.resolve(), out=out.resolve(), store=store, params=params)
+    _print_report(report, out.resolve())
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    return _run_scene(args, args.scene, args.out)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from pastel_core.synth.generate import generate_scene
+
+    work = work_dir_from_env(args.work)
+    scene = work / "scenes" / f"{args.scene_preset}-seed{args.seed}"
+    if not scene.exists():
+        generate_scene(scene, args.scene_preset, args.seed)
+        print(f"generated scene: {scene}")
+    return _run_scene(args, scene, args.out or work / "runs" / scene.name)
+
+
+def _workers_server(args: argparse.Namespace):
+    return shared_server() if getattr(args, "workers", 0) else contextlib.nullcontext()
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    params, job = _params(args), _job(args)
+    work, store = _setup(args, "dataset")
+    from flows.dataset import reconstruct_dataset
+    from pastel_core.jobs.dataset import summary_rows
+
+    with _workers_server(args), _progress(args):
+        summary = reconstruct_dataset(root=args.root.resolve(), out=args.out.resolve(), store=store,
+                                      params=params, job=job)
+    print_table(f"{summary.root}: {len(summary.scenes) - len(summary.failed)}/{len(summary.scenes)} completed "
+                f"in {summary.seconds:.0f} s", summary_rows(summary))
+    print(f"summary: {args.out.resolve() / 'summary.md'}")
+    for o in summary.failed:
+        print(f"pastel: scene {o.scene} failed: {o.failed_stage + ': ' if o.failed_stage else ''}{o.error} "
+              f"(log: {_log_path})", file=sys.stderr)
+    return 1 if summary.failed else 0
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from pastel_core.params import parse_assignment
+
+    tolerance = {k: float(v) for k, v in map(parse_assignment, args.tolerance)}
+    job = _job(args)
+    work, store = _setup(args, "benchmark")
+    from flows.benchmark import benchmark
+
+    with _workers_server(args), _progress(args):
+        record = benchmark(root=args.root.resolve(), out=args.out.resolve(), store=store, dataset=args.dataset,
+                           preset=args.preset, history=args.history.resolve() if args.history else None,
+                           tolerance=tolerance, job=job)
+    print((args.out.resolve() / "benchmark.md").read_text())
+    if record.summary.failed:
+        return 1
+    return 3 if record.regressions else 0
+
+
+def cmd_ablate(args: argparse.Namespace) -> int:
+    from pastel_core.jobs.ablation import GROUPS
+
+    params = _params(args)
+    work, store = _setup(args, "ablate")
+    from flows.ablate import ablate
+
+    with _progress(args):
+        table = ablate(scene=args.scene.resolve(), out=args.out.resolve(), store=store, params=params,
+                       groups=tuple(args.groups or GROUPS))
+    print((args.out.resolve() / "ablation.md").read_text())
+    return 1 if any(r.status.value == "failed" for r in table.rows) else 0
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    from pastel_core.synth.generate import generate_scene
+
+    summary = generate_scene(args.out, args.preset, args.seed)
+    print(json.dumps(summary.model_dump(mode="json"), indent=2))
+    return 0
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from flows.inspect import inspect_path
+
+    payload = inspect_path(args.path, factor=args.factor)
+    if args.json:
+        print(json.dumps(payload, indent=2, sort_keys=True))
+    else:
+        for key, value in payload.items():
+            print(f"{key}: {json.dumps(value) if not isinstance(value, str) else value}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from pastel_core.evaluate.folder import evaluate_folder
+    from pastel_core.evaluate.protocols import get_protocol
+    from pastel_core.evaluate.stage import EvaluateConfig
+    from pastel_core.fileio.store import ArtifactStore, StoreSpec
+    from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+    from pastel_core.scenes.source import describe_scene
+
+    work = work_dir_from_env(args.work)
+    store = ArtifactStore(StoreSpec(root=(args.store or work / "store").resolve()))
+    factor = args.factor or get_protocol(args.protocol).factor or 2
+    scene = ingest_scene(describe_scene(args.scene), IngestConfig(factor=factor, require_depth=False), store)
+    cfg = EvaluateConfig(protocol=args.protocol, lpips_alexnet=args.lpips_alexnet, lpips_linear=args.lpips_linear)
+    result = evaluate_folder(args.pred_dir, scene, args.split, cfg, store)
+    print(json.dumps(result, indent=2) if args.json else result["table_markdown"])
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.name == "panorama":
+        from bench.panorama import bench_panorama as run
+        result = run(args.scene)
+    elif args.name == "raster":
+        from bench.raster import bench_raster
+        result = bench_raster()
+    elif args.name == "prior":
+        from bench.prior import bench_prior
+        result = bench_prior([args.scene] if args.scene else None)
+    elif args.name == "warp":
+        from bench.warp import bench_warp
+        result = bench_warp(args.scene)
+    elif args.name == "pipeline":
+        from bench.pipeline import bench_pipeline
+        result = bench_pipeline(args.scene, args.work)
+    else:
+        from bench.synth import bench_synth
+        result = bench_synth(args.presets)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "demo": cmd_demo, "dataset": cmd_dataset, "benchmark": cmd_benchmark,
+            "ablate": cmd_ablate, "synth": cmd_synth, "inspect": cmd_inspect, "eval": cmd_eval, "bench": cmd_bench}

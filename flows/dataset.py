@@ -1,0 +1,132 @@
+"""``reconstruct_dataset``: every scene of a dataset root through
+``reconstruct_scene``, a few at a time, with the heavy stages bounded by a
+Prefect global concurrency limit. A failing scene is reported and the others
+go on; the job ends with a summary (``OUT/summary.json``, ``summary.md`` and
+a table artifact). Running the same job again recomputes only what is
+missing or failed: every completed stage is a cache hit.
+"""
+
+import datetime as dt
+import json
+import time
+import uuid
+from pathlib import Path
+
+from prefect import flow, get_run_logger, task
+from prefect.artifacts import create_markdown_artifact, create_table_artifact
+from prefect.cache_policies import NO_CACHE
+from prefect.client.orchestration import get_client
+from prefect.exceptions import ObjectNotFound
+from prefect.futures import wait
+from prefect.runtime import flow_run
+from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
+
+from flows.reconstruct import reconstruct_scene
+from flows.runner import one_line
+from pastel_core.artifacts.jobs import DatasetSummary, SceneOutcome
+from pastel_core.artifacts.report import RunReport
+from pastel_core.fileio.atomic import atomic_write_text
+from pastel_core.fileio.store import StoreSpec
+from pastel_core.jobs.dataset import (
+    DatasetJobConfig,
+    discover_scenes,
+    mean_over_scenes,
+    outcome_from_report,
+    select_scenes,
+    summary_markdown,
+    summary_rows,
+)
+from pastel_core.params import ReconstructParams
+from tasks.publish import artifact_key
+
+
+@task(name="scene", cache_policy=NO_CACHE, task_run_name="scene-{scene.name}")
+def scene_job(scene: Path, out: Path, store: StoreSpec, params: ReconstructParams, heavy_limit: str) -> RunReport:
+    """One scene's ``reconstruct_scene`` (a subflow: its own run in the UI)."""
+    return reconstruct_scene(scene=scene, out=out, store=store, params=params, heavy_limit=heavy_limit)
+
+
+def _fresh_report(path: Path, since: float) -> RunReport | None:
+    """The scene's report.json if this job wrote it (an older one says nothing about this run)."""
+    try:
+        if path.stat().st_mtime < since:
+            return None
+        return RunReport.model_validate_json(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+class _HeavyLimit:
+    """The job's global concurrency limit: a private one (deleted at the end) or a named shared one."""
+
+    def __init__(self, cfg: DatasetJobConfig) -> None:
+        self.private = cfg.heavy_limit is None
+        run_id = str(flow_run.get_id() or uuid.uuid4())
+        self.name = cfg.heavy_limit or f"pastel-heavy-{run_id[:8]}"
+        self.slots = cfg.heavy_at_once
+
+    def __enter__(self) -> str:
+        from prefect.client.schemas.actions import GlobalConcurrencyLimitCreate
+
+        with get_client(sync_client=True) as client:
+            if self.private:
+                client.upsert_global_concurrency_limit_by_name(self.name, self.slots)
+            else:
+                try:
+                    client.read_global_concurrency_limit_by_name(self.name)
+                except ObjectNotFound:
+                    client.create_global_concurrency_limit(
+                        GlobalConcurrencyLimitCreate(name=self.name, limit=self.slots))
+        return self.name
+
+    def __exit__(self, *exc) -> None:
+        if self.private:
+            with get_client(sync_client=True) as client:
+                try:
+                    client.delete_global_concurrency_limit_by_name(self.name)
+                except ObjectNotFound:
+                    pass
+
+
+@flow(name="reconstruct-dataset", flow_run_name="dataset-{root.name}", validate_parameters=True)
+def reconstruct_dataset(
+    root: Path, out: Path, store: StoreSpec,
+    params: ReconstructParams = ReconstructParams(),  # noqa: B008
+    job: DatasetJobConfig = DatasetJobConfig(),  # noqa: B008
+) -> DatasetSummary:
+    """Every scene of ``root``; run folders ``out/<scene>/``, the summary in ``out/summary.{json,md}``."""
+    logger = get_run_logger()
+    started, started_at = time.time(), dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+    scenes = select_scenes(discover_scenes(root), job.only, Path(root))
+    logger.info("dataset %s: %d scenes, %d at once", root, len(scenes), job.scenes_at_once)
+    runner_cls = ProcessPoolTaskRunner if job.workers else ThreadPoolTaskRunner
+    at_once = min(job.workers, job.scenes_at_once) if job.workers else job.scenes_at_once
+    with _HeavyLimit(job) as limit, runner_cls(max_workers=at_once) as runner:
+        futures = [runner.submit(scene_job, {"scene": s, "out": Path(out) / s.name, "store": store,
+                                             "params": params, "heavy_limit": limit}) for s in scenes]
+        wait(futures)
+    outcomes: list[SceneOutcome] = []
+    for scene, future in zip(scenes, futures, strict=True):
+        run_dir = Path(out) / scene.name
+        result = future.state.result(raise_on_failure=False)
+        report = result if isinstance(result, RunReport) else _fresh_report(run_dir / "report.json", started)
+        error = None if isinstance(result, RunReport) else one_line(result)
+        outcomes.append(outcome_from_report(report, scene, run_dir, time.time() - started, error))
+        if outcomes[-1].status.value == "failed":
+            logger.warning("scene %s failed: %s", scene.name, outcomes[-1].error)
+    summary = DatasetSummary(root=str(Path(root).resolve()), started_at=started_at, seconds=time.time() - started,
+                             scenes=tuple(outcomes), mean_metrics=mean_over_scenes(outcomes))
+    _publish(summary, Path(out))
+    return summary
+
+
+def _publish(summary: DatasetSummary, out: Path) -> None:
+    atomic_write_text(out / "summary.json", json.dumps(summary.model_dump(mode="json"), indent=2, sort_keys=True))
+    markdown = summary_markdown(summary)
+    atomic_write_text(out / "summary.md", markdown)
+    name = Path(summary.root).name
+    create_table_artifact(table=summary_rows(summary), key=artifact_key("dataset", name, "summary"),
+                          description=f"dataset job {summary.root}: "
+                                      f"{len(summary.scenes) - len(summary.failed)}/{len(summary.scenes)} completed")
+    create_markdown_artifact(markdown=markdown, key=artifact_key("dataset", name, "report"),
+                             description=f"dataset job {summary.root}")

@@ -1,0 +1,136 @@
+"""A dataset job's scenes and its summary table."""
+
+import math
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from pastel_core.artifacts.evaluate import EvaluationArtifact
+from pastel_core.artifacts.jobs import DatasetSummary, Metrics, SceneOutcome, SceneStatus
+from pastel_core.artifacts.report import RunReport, StageStatus
+from pastel_core.errors import SceneError
+from pastel_core.scenes.source import detect_kind
+
+#: The headline metrics, in table order.
+HEADLINE = ("psnr", "ssim", "lpips", "mpsnr", "mssim", "mlpips", "beyond_psnr", "beyond_psnr_unseen")
+#: Metrics where lower is better.
+LOWER_IS_BETTER = frozenset({"lpips", "mlpips", "beyond_lpips", "beyond_lpips_unseen"})
+
+
+def discover_scenes(root: Path) -> list[Path]:
+    """The scenes of a dataset root, by name: the root itself when it is one scene, else every non-hidden
+    sub-folder (a sub-folder that is not a valid scene fails on its own in the job, the others go on).
+
+    Raises:
+        SceneError: if ``root`` is not a folder or holds no sub-folder.
+    """
+    root = Path(root).resolve()
+    if not root.is_dir():
+        raise SceneError(root, "dataset root does not exist" if not root.exists() else "dataset root is not a folder")
+    try:
+        detect_kind(root)
+        return [root]
+    except SceneError:
+        pass
+    scenes = sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith((".", "_")))
+    if not scenes:
+        raise SceneError(root, "no scene folders in the dataset root (expected one sub-folder per scene)")
+    return scenes
+
+
+def headline_metrics(scores: EvaluationArtifact) -> Metrics:
+    """The primary method's val means, and its beyond means as ``beyond_<key>``."""
+    out: Metrics = {}
+    for split in scores.splits:
+        if split.method != scores.primary:
+            continue
+        prefix = "" if split.split == "val" else f"{split.split}_"
+        out.update({f"{prefix}{k}": v for k, v in sorted(split.mean.items())})
+    return out
+
+
+def outcome_from_report(report: RunReport | None, scene: Path, run_dir: Path, seconds: float,
+                        error: str | None = None) -> SceneOutcome:
+    """A summary row from a scene's ``report.json`` (None: the run died before writing one)."""
+    if report is None:
+        return SceneOutcome(scene=scene.name, scene_root=str(scene), status=SceneStatus.FAILED, seconds=seconds,
+                            run_dir=str(run_dir), error=error or "the run wrote no report")
+    failed = next((s for s in report.stages if s.status is StageStatus.FAILED), None)
+    return SceneOutcome(
+        scene=report.scene, scene_root=report.scene_root,
+        status=SceneStatus.FAILED if report.status == "failed" else SceneStatus.COMPLETED,
+        seconds=report.seconds, run_dir=str(run_dir), failed_stage=failed.name if failed else None,
+        error=(failed.error if failed else error) if report.status == "failed" else None,
+        cached_stages=sum(s.cache_hit for s in report.stages), metrics=report.metrics,
+    )
+
+
+def mean_over_scenes(outcomes: list[SceneOutcome] | tuple[SceneOutcome, ...]) -> Metrics:
+    """Each metric's mean over the completed scenes where it is defined."""
+    keys = dict.fromkeys(k for o in outcomes for k in o.metrics)
+    out: Metrics = {}
+    for key in keys:
+        values = [o.metrics[key] for o in outcomes
+                  if o.status is SceneStatus.COMPLETED and o.metrics.get(key) is not None]
+        out[key] = math.fsum(values) / len(values) if values else None
+    return out
+
+
+def _cell(value: float | None, key: str) -> str:
+    if value is None:
+        return "n/a"
+    return f"{value:.3f}" if "ssim" in key or "lpips" in key else f"{value:.2f}"
+
+
+def summary_rows(summary: DatasetSummary) -> list[dict[str, str]]:
+    """The summary as table rows (Prefect's table artifact, the Markdown file, the terminal)."""
+    rows = []
+    for o in summary.scenes:
+        row = {"scene": o.scene, "status": o.status.value, "time (s)": f"{o.seconds:.1f}",
+               "cached stages": str(o.cached_stages)}
+        row.update({key: _cell(o.metrics.get(key), key) for key in HEADLINE})
+        row["error"] = f"{o.failed_stage}: {o.error}" if o.failed_stage else (o.error or "")
+        rows.append(row)
+    return rows
+
+
+def summary_markdown(summary: DatasetSummary) -> str:
+    rows = summary_rows(summary)
+    header = list(rows[0]) if rows else ["scene"]
+    lines = [f"# Dataset job: {summary.root}", "",
+             f"{len(summary.scenes) - len(summary.failed)} of {len(summary.scenes)} scenes completed in "
+             f"{summary.seconds:.1f} s.", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r[h].replace("|", "\\|") for h in header) + " |" for r in rows]
+    if summary.scenes:
+        lines += ["| **mean** | | | | " + " | ".join(_cell(summary.mean_metrics.get(k), k) for k in HEADLINE)
+                  + " | |"]
+    return "\n".join(lines) + "\n"
+
+
+class DatasetJobConfig(BaseModel):
+    """How a dataset job runs its scenes (what it computes is ``ReconstructParams``)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    scenes_at_once: int = Field(2, ge=1, le=64, description="Scenes whose pipelines run at the same time.")
+    heavy_at_once: int = Field(1, ge=1, le=64, description="Heavy stages (prior, fit, refine, render) running at "
+                                                           "once over all scenes: one per GPU.")
+    heavy_limit: str | None = Field(None, pattern=r"^[A-Za-z0-9:_.-]+$",
+                                    description="Name of a Prefect global concurrency limit shared with other jobs "
+                                                "(e.g. gpu:node1); created with heavy_at_once slots when missing. "
+                                                "None: a private limit for this job.")
+    only: tuple[str, ...] = Field((), description="Run only these scene names (empty: every scene of the root).")
+    workers: int = Field(0, ge=0, le=64, description="Run scenes in this many worker processes (0: threads of the "
+                                                     "flow's process). Workers need a Prefect server they share: "
+                                                     "the CLI starts one.")
+
+
+def select_scenes(scenes: list[Path], only: tuple[str, ...], root: Path) -> list[Path]:
+    """``scenes`` restricted to the names in ``only``; an unknown name is an error naming the root."""
+    if not only:
+        return scenes
+    names = {p.name: p for p in scenes}
+    missing = sorted(set(only) - set(names))
+    if missing:
+        raise SceneError(root, f"no scene named {', '.join(missing)} (found: {', '.join(sorted(names))})")
+    return [names[n] for n in sorted(set(only))]

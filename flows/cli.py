@@ -61,11 +61,13 @@ def _add_job(p: argparse.ArgumentParser) -> None:
                    help="run scenes in N worker processes that share one local Prefect server (default: threads)")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
+    """``with_params_help``: list every parameter in the help (imports every stage's config, and so Numba,
+    whose cache folder must be set first: only when help is asked for)."""
     parser = argparse.ArgumentParser(prog="pastel", description="PASTEL 4D reconstruction pipeline")
     sub = parser.add_subparsers(dest="command", required=True)
     fmt = argparse.RawDescriptionHelpFormatter
-    epilog = _params_epilog()
+    epilog = _params_epilog() if with_params_help else None
 
     p = sub.add_parser("demo", help="generate the demo scene and run the whole pipeline on it",
                        epilog=epilog, formatter_class=fmt)
@@ -144,7 +146,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = _parser(with_params_help=any(a in ("-h", "--help") for a in argv)).parse_args(argv)
     from flows.commands import COMMANDS
 
     log_path = None

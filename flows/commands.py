@@ -9,7 +9,6 @@ from pathlib import Path
 
 from flows.console import log_file_path, print_table, progress_bars, route_logs, stderr
 from flows.environment import configure_prefect, shared_server, work_dir_from_env
-from pastel_core.fileio.store import StoreSpec
 
 _log_path: Path | None = None
 
@@ -19,12 +18,14 @@ def current_log_path() -> Path | None:
     return _log_path
 
 
-def _setup(args: argparse.Namespace, command: str) -> tuple[Path, StoreSpec]:
+def _setup(args: argparse.Namespace, command: str) -> tuple[Path, "StoreSpec"]:  # noqa: F821
     """Prefect configured and imported, logs routed; returns (work folder, store)."""
     global _log_path
     work = work_dir_from_env(args.work)
     configure_prefect(work, verbose=args.verbose or args.debug)
     import prefect  # noqa: F401  (configures logging)
+
+    from pastel_core.fileio.store import StoreSpec
 
     _log_path = log_file_path(work, command)
     level = logging.DEBUG if args.debug else logging.INFO if args.verbose else logging.CRITICAL
@@ -60,8 +61,8 @@ def _print_report(report, out: Path) -> None:
 
 
 def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
-    params = _params(args)
     work, store = _setup(args, "run")
+    params = _params(args)
     from flows.reconstruct import reconstruct_scene
 
     with _progress(args):
@@ -90,8 +91,8 @@ def _workers_server(args: argparse.Namespace):
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:
-    params, job = _params(args), _job(args)
     work, store = _setup(args, "dataset")
+    params, job = _params(args), _job(args)
     from flows.dataset import reconstruct_dataset
     from pastel_core.jobs.dataset import summary_rows
 
@@ -108,11 +109,11 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
+    work, store = _setup(args, "benchmark")
     from pastel_core.params import parse_assignment
 
     tolerance = {k: float(v) for k, v in map(parse_assignment, args.tolerance)}
     job = _job(args)
-    work, store = _setup(args, "benchmark")
     from flows.benchmark import benchmark
 
     with _workers_server(args), _progress(args):
@@ -126,10 +127,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def cmd_ablate(args: argparse.Namespace) -> int:
+    work, store = _setup(args, "ablate")
     from pastel_core.jobs.ablation import GROUPS
 
     params = _params(args)
-    work, store = _setup(args, "ablate")
     from flows.ablate import ablate
 
     with _progress(args):

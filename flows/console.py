@@ -68,7 +68,14 @@ def progress_bars(enabled: bool = True) -> Iterator[None]:
 
 
 def print_table(title: str, rows: list[dict[str, str]], console: Console = stdout) -> None:
+    """A rich table on a terminal; a Markdown table when the output goes to a file or a pipe."""
     if not rows:
+        return
+    if not console.is_terminal:
+        header = list(rows[0])
+        lines = [title, "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(r[h] for h in header) + " |" for r in rows]
+        console.file.write("\n".join(lines) + "\n")
         return
     table = Table(title=title, show_lines=False)
     for key in rows[0]:

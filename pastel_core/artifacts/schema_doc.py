@@ -8,7 +8,7 @@ import sys
 
 from pydantic import BaseModel
 
-from pastel_core.artifacts import expand, models, panorama, prior, report, trajectory
+from pastel_core.artifacts import expand, jobs, models, panorama, prior, report, trajectory
 
 #: Documented models, in reading order.
 DOCUMENTED: tuple[type[BaseModel], ...] = (
@@ -16,6 +16,8 @@ DOCUMENTED: tuple[type[BaseModel], ...] = (
     models.SceneArtifact, panorama.PanoramaStats, panorama.PanoramaArtifact, trajectory.CoverageReport,
     trajectory.TrajectoryRecord, trajectory.TrajectoryArtifact, expand.WarpedTrajectory, expand.ExpandStats,
     expand.ExpandArtifact, prior.RefinedTrajectory, prior.PriorArtifact, report.StageRecord, report.RunReport,
+    jobs.SceneOutcome, jobs.DatasetSummary, jobs.MetricComparison, jobs.BenchmarkRecord, jobs.AblationRow,
+    jobs.AblationTable,
 )
 
 
@@ -24,7 +26,7 @@ def _type_name(annotation) -> str:
     text = text or str(annotation).replace("typing.", "")
     for mod in ("pastel_core.artifacts.models.", "pastel_core.artifacts.report.", "pastel_core.artifacts.panorama.",
                 "pastel_core.artifacts.trajectory.", "pastel_core.artifacts.expand.",
-                "pastel_core.artifacts.prior.", "pathlib."):
+                "pastel_core.artifacts.prior.", "pastel_core.artifacts.jobs.", "pathlib."):
         text = text.replace(mod, "")
     return text.replace("|", "\\|")
 

@@ -58,3 +58,22 @@ def test_outputs_are_consistent_and_previews_play(expanded, tmp_path):
         cap.release()
         lossless = read_video(store.path_of(warped.video), *rgb.shape[1:3])
         np.testing.assert_array_equal(lossless, rgb)  # exact, invalid pixels black
+
+
+def test_without_view_expansion_only_the_frames_own_points_are_warped(expanded):
+    """Table 4 'w/o view expansion': no merged static cloud, so more of each view is invisible."""
+    scene, plan, art, store = expanded
+    alone = expand_views_stage(scene, plan, ExpandConfig(merge_static=False), store)
+    merged_invisible = np.mean([np.mean(t.invisible_fraction) for t in art.trajectories])
+    alone_invisible = np.mean([np.mean(t.invisible_fraction) for t in alone.trajectories])
+    assert alone_invisible > merged_invisible + 0.01
+    # step 0 shows frame t_0 from its own camera: its own points cover it as the merged cloud does
+    first = plan.trajectories[0]
+    valid_alone = store.get_array(alone.trajectories[0].valid)[0]
+    valid_merged = store.get_array(art.trajectories[0].valid)[0]
+    assert valid_alone.mean() > 0.9 * valid_merged.mean(), first.index
+
+
+def test_fit_sees_only_the_static_cloud_fields():
+    cfg = ExpandConfig(merge_static=False, max_footprint_px=5, voxel_pixels=2.0)
+    assert cfg.cloud_only() == ExpandConfig(voxel_pixels=2.0)

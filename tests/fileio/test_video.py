@@ -28,3 +28,23 @@ def test_bad_frames_and_unreadable_files_are_refused(tmp_path):
     (tmp_path / "junk.mkv").write_bytes(b"not a video")
     with pytest.raises(ArtifactError, match="junk.mkv"):
         read_video(tmp_path / "junk.mkv")
+
+
+def test_lossless_video_bytes_depend_only_on_the_frames(tmp_path):
+    """FFmpeg's random Matroska UIDs are replaced and the CRC-32s recomputed: a re-run stores the same file."""
+    import struct
+    import time
+    import zlib
+
+    frames = np.random.default_rng(3).integers(0, 256, (4, 23, 31, 3), dtype=np.uint8)
+    write_lossless_video(tmp_path / "a.mkv", frames)
+    time.sleep(1.1)  # a muxer time stamp would differ too
+    write_lossless_video(tmp_path / "b.mkv", frames)
+    data = (tmp_path / "a.mkv").read_bytes()
+    assert data == (tmp_path / "b.mkv").read_bytes()
+    np.testing.assert_array_equal(read_video(tmp_path / "a.mkv", 23, 31), frames)
+    info = data.find(bytes.fromhex("1549A966"), 100)  # the Info element (not the SeekHead's reference to it)
+    size = data[info + 4] & 0x7F
+    payload = data[info + 5:info + 5 + size]
+    assert payload[:2] == bytes.fromhex("BF84")
+    assert payload[2:6] == struct.pack("<I", zlib.crc32(payload[6:]))  # a valid CRC-32 over the new UID

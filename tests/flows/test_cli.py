@@ -53,3 +53,15 @@ def test_run_twice_then_inspect(tiny_scene, tmp_path):
     payload = json.loads(result.stdout)
     assert payload["kind"] == "run"
     assert payload["manifests"]["ingest"]["stats"]["num_train"] > 0
+
+
+def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, tmp_path):
+    result = _pastel("run", "--help")
+    assert result.returncode == 0
+    assert "refine.unreliable_ssim=0.3" in result.stdout and "epsilon: SSIM below this is unreliable" in result.stdout
+    result = _pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--set", "refine.nope=1")
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0, result.stderr
+    assert "unknown key 'refine.nope'" in result.stderr and "log: " in result.stderr
+    result = _pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--preset", "fast")
+    assert result.returncode == 2 and "unknown preset 'fast'" in result.stderr

@@ -144,3 +144,15 @@ def test_plan_starts_at_input_cameras_and_ends_at_the_novel_camera():
         assert torch.allclose(p.cam_from_world[-1], target, atol=1e-12)
     d_plus_u = next(p for p in plans if p.direction_uv[0] > 0.5)
     assert d_plus_u.start_frame == 4  # the hull furthest along +u
+
+
+def test_without_alignment_every_step_is_the_target():
+    """Table 4 'w/o trajectory alignment': theta_l = 1, an abrupt jump to the novel camera."""
+    cams = _cameras()
+    hulls = [np.array([[1000 + 40 * t, 500], [1010 + 40 * t, 520], [990 + 40 * t, 530]], np.int32) for t in range(5)]
+    geo = _geometry(hulls)
+    aligned = plan_panorama(cams, geo, 4, 9, SourceSchedule.VIDEO)
+    jumped = plan_panorama(cams, geo, 4, 9, SourceSchedule.VIDEO, align=False)
+    for a, j in zip(aligned, jumped, strict=True):
+        assert a.start_frame == j.start_frame
+        assert torch.allclose(j.cam_from_world, a.cam_from_world[-1].expand(9, 4, 4), atol=1e-12)

@@ -1,0 +1,52 @@
+"""``ablate`` on the tiny scene: every table, variants sharing cached stages,
+the paper's rows beside ours."""
+
+import json
+
+import pytest
+
+from pastel_core.artifacts.jobs import SceneStatus
+from pastel_core.fileio.store import StoreSpec
+from pastel_core.jobs.presets import preset_params
+
+#: Table 4 and the epsilon sweep (7 runs); the demo scene's full tables are in docs/jobs.md.
+GROUPS_TESTED = ("components", "epsilon")
+
+
+@pytest.fixture(scope="module")
+def table(tiny_scene, tmp_path_factory, prefect_harness):
+    from flows.ablate import ablate
+
+    work = tmp_path_factory.mktemp("ablate")
+    return ablate(scene=tiny_scene, out=work / "out", store=StoreSpec(root=work / "store"),
+                  params=preset_params("smoke"), groups=GROUPS_TESTED), work
+
+
+def test_every_variant_runs_and_has_its_paper_row(table):
+    result, work = table
+    assert [r.group for r in result.rows].count("components") == 6
+    assert all(r.status is SceneStatus.COMPLETED for r in result.rows), [r.error for r in result.rows]
+    assert all(r.paper.get("psnr") for r in result.rows)
+    assert all(r.metrics["psnr"] is not None for r in result.rows)
+    text = (work / "out" / "ablation.md").read_text()
+    for group in GROUPS_TESTED:
+        assert f"## {group}" in text
+    assert "## Orderings" in text and "w/o strategic supervision" in text
+    assert json.loads((work / "out" / "ablation.json").read_text())["scene"] == result.scene
+
+
+def test_variants_share_cached_stages(table):
+    result, _ = table
+    rows = {(r.group, r.variant): r for r in result.rows}
+    assert rows[("components", "Full model")].reran == ("ingest", "panorama", "trajectory", "expand", "prior", "fit",
+                                                        "refine", "render", "evaluate")
+    for eps in ("0.1", "0.5"):
+        assert rows[("epsilon", eps)].reran == ("refine", "render", "evaluate")
+    assert rows[("components", "w/o strategic supervision")].reran == ("refine", "render", "evaluate")
+    assert rows[("components", "w/o view expansion")].reran == ("expand", "prior", "refine", "render", "evaluate")
+    for variant in ("w/o panorama (linear)", "Cartesian-TopK", "w/o trajectory alignment"):
+        assert rows[("components", variant)].reran == ("trajectory", "expand", "prior", "refine", "render",
+                                                       "evaluate")  # the fit never depends on the trajectories
+    # the default row of every sweep is the full model's run, not a second one
+    assert rows[("epsilon", "0.3")].run_dir == rows[("components", "Full model")].run_dir
+    assert rows[("components", "w/o strategic supervision")].metrics != rows[("components", "Full model")].metrics

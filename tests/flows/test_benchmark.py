@@ -1,0 +1,54 @@
+"""``benchmark`` twice: the second night is compared with the first and with the
+paper; a doctored better past makes the third night a flagged regression
+(``pastel benchmark`` exits 3)."""
+
+import json
+
+import pytest
+
+from pastel_core.artifacts.jobs import BenchmarkRecord
+from pastel_core.fileio.store import StoreSpec
+from tests.flows.test_cli import _pastel
+
+
+@pytest.fixture(scope="module")
+def two_nights(tiny_scene, tmp_path_factory, prefect_harness):
+    from flows.benchmark import benchmark
+
+    work = tmp_path_factory.mktemp("bench-job")
+    store = StoreSpec(root=work / "store")
+    nights = [benchmark(root=tiny_scene, out=work / "out", store=store, dataset="dycheck", preset="smoke")
+              for _ in range(2)]
+    return nights, work, store
+
+
+def test_first_night_has_nothing_to_compare(two_nights):
+    (first, _), work, _ = two_nights
+    assert first.previous is None
+    assert all(c.previous is None and not c.regression for c in first.comparison)
+    psnr = next(c for c in first.comparison if c.metric == "psnr")
+    assert psnr.paper == 18.54 and psnr.current > 15
+
+
+def test_second_night_compares_with_the_first(two_nights):
+    (first, second), work, _ = two_nights
+    history = sorted((work / "out" / "history" / "dycheck-smoke").glob("*.json"))
+    assert len(history) == 2 and second.previous == str(history[0])
+    assert BenchmarkRecord.model_validate_json(history[1].read_text()) == second
+    for c in second.comparison:
+        if c.current is not None:
+            assert c.change == pytest.approx(0.0) and not c.regression  # same code, same results (cached)
+    text = (work / "out" / "benchmark.md").read_text()
+    assert "| psnr |" in text and "18.54" in text and "Previous:" in text
+
+
+def test_regression_is_flagged_and_the_cli_exits_3(two_nights, tiny_scene, tmp_path):
+    (_, second), work, store = two_nights
+    history = sorted((work / "out" / "history" / "dycheck-smoke").glob("*.json"))
+    doctored = json.loads(history[-1].read_text())
+    doctored["summary"]["mean_metrics"]["psnr"] += 1.0  # last night was 1 dB better
+    history[-1].write_text(json.dumps(doctored))
+    result = _pastel("benchmark", tiny_scene, "--out", work / "out", "--store", store.root, "--work",
+                     tmp_path / "work", "--dataset", "dycheck", "--preset", "smoke")
+    assert result.returncode == 3, result.stderr[-3000:]
+    assert "**REGRESSION**" in result.stdout and "| psnr |" in result.stdout

@@ -1,0 +1,93 @@
+"""``reconstruct_dataset`` on three tiny scenes, one broken: the other two
+finish, the summary says which failed and why, a second run reuses every
+completed stage; ``pastel dataset`` exits non-zero with one line per failure."""
+
+import json
+import shutil
+
+import pytest
+
+from pastel_core.artifacts.jobs import SceneStatus
+from pastel_core.fileio.store import StoreSpec
+from pastel_core.jobs.dataset import DatasetJobConfig
+from pastel_core.jobs.presets import preset_params
+from tests.flows.test_cli import _pastel
+
+
+@pytest.fixture(scope="module")
+def dataset_root(tiny_scene, tmp_path_factory):
+    from pastel_core.synth.generate import generate_scene
+
+    root = tmp_path_factory.mktemp("dataset")
+    shutil.copytree(tiny_scene, root / "a-tiny0")
+    generate_scene(root / "b-tiny1", "tiny", seed=1)
+    shutil.copytree(tiny_scene, root / "c-broken")
+    shutil.rmtree(root / "c-broken" / "depth")
+    return root
+
+
+@pytest.fixture(scope="module")
+def first_job(dataset_root, tmp_path_factory, prefect_harness):
+    from flows.dataset import reconstruct_dataset
+
+    work = tmp_path_factory.mktemp("dataset-job")
+    store = StoreSpec(root=work / "store")
+    summary = reconstruct_dataset(root=dataset_root, out=work / "out", store=store, params=preset_params("smoke"),
+                                  job=DatasetJobConfig(scenes_at_once=3, heavy_at_once=1))
+    return summary, work, store
+
+
+def test_failing_scene_is_reported_and_the_others_finish(first_job):
+    summary, work, _ = first_job
+    by_name = {o.scene: o for o in summary.scenes}
+    assert list(by_name) == ["a-tiny0", "b-tiny1", "c-broken"]
+    assert by_name["a-tiny0"].status is SceneStatus.COMPLETED and by_name["b-tiny1"].status is SceneStatus.COMPLETED
+    bad = by_name["c-broken"]
+    assert bad.status is SceneStatus.FAILED and bad.failed_stage == "ingest"
+    assert "training depth is missing" in bad.error and "c-broken" in bad.error
+    for name in ("a-tiny0", "b-tiny1"):
+        assert by_name[name].metrics["psnr"] > 15
+        assert (work / "out" / name / "metrics.md").exists()
+    assert summary.mean_metrics["psnr"] == pytest.approx(
+        (by_name["a-tiny0"].metrics["psnr"] + by_name["b-tiny1"].metrics["psnr"]) / 2)
+    text = (work / "out" / "summary.md").read_text()
+    assert "2 of 3 scenes completed" in text and "| c-broken | failed |" in text and "ingest: SceneError" in text
+    assert json.loads((work / "out" / "summary.json").read_text())["scenes"][2]["failed_stage"] == "ingest"
+
+
+def test_heavy_stages_never_overlap(first_job):
+    """heavy_at_once=1: the prior, fit, refine and render bodies of the two scenes ran one at a time."""
+    summary, work, _ = first_job
+    from pastel_core.artifacts.report import RunReport
+
+    reports = [RunReport.model_validate_json((work / "out" / n / "report.json").read_text())
+               for n in ("a-tiny0", "b-tiny1")]
+    heavy = sum(s.compute_seconds for r in reports for s in r.stages if s.name in ("prior", "fit", "refine", "render"))
+    assert heavy > 0
+    assert summary.seconds >= heavy * 0.95  # serialised: the job lasts at least as long as all heavy bodies
+
+
+def test_summary_is_a_table_artifact(first_job):
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
+
+    with get_client(sync_client=True) as client:
+        arts = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=[
+            f"dataset-{first_job[0].root.split('/')[-1].lower()}-summary"])))
+    assert arts and arts[0].type == "table"
+
+
+def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, dataset_root, tmp_path):
+    _, work, store = first_job
+    result = _pastel("dataset", dataset_root, "--out", tmp_path / "out", "--store", store.root, "--work",
+                     tmp_path / "work", "--preset", "smoke", "--scenes-at-once", "3")
+    assert result.returncode == 1, result.stderr[-3000:]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    cached = {s["scene"]: s["cached_stages"] for s in summary["scenes"]}
+    assert cached == {"a-tiny0": 9, "b-tiny1": 9, "c-broken": 0}
+    errors = [line for line in result.stderr.splitlines() if line.startswith("pastel:")]
+    assert len(errors) == 1 and "c-broken failed: ingest: SceneError" in errors[0] and "log: " in errors[0]
+    assert "Traceback" not in result.stderr
+    assert "c-broken" in result.stdout and "failed" in result.stdout
+    log = errors[0].rsplit("log: ", 1)[1].rstrip(")")
+    assert "training depth is missing" in open(log).read()

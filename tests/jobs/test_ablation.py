@@ -1,0 +1,37 @@
+"""The ablation variants and the orderings check."""
+
+import pytest
+
+from pastel_core.artifacts.jobs import AblationRow, SceneStatus
+from pastel_core.errors import ConfigError
+from pastel_core.jobs.ablation import GROUPS, VARIANTS, ablation_markdown, orderings, paper_row, select_variants
+from pastel_core.params import ReconstructParams, with_overrides
+
+
+def test_every_variant_is_valid_and_has_its_paper_row():
+    for v in VARIANTS:
+        with_overrides(ReconstructParams(), v.overrides)
+        assert paper_row(v), (v.group, v.name)
+    assert GROUPS == ("components", "M", "L", "epsilon", "depth noise", "pose noise")
+    # one default row per table, and it changes nothing
+    for group in GROUPS:
+        defaults = [v for v in VARIANTS if v.group == group and v.default]
+        assert len(defaults) == 1 and defaults[0].overrides == {}
+    with pytest.raises(ConfigError, match="unknown ablation group"):
+        select_variants(("nope",))
+
+
+def _row(group, variant, psnr, beyond, paper_psnr, overrides=None):
+    return AblationRow(group=group, variant=variant, overrides=overrides or {}, status=SceneStatus.COMPLETED,
+                       run_dir="x", metrics={"psnr": psnr, "beyond_psnr": beyond}, paper={"psnr": paper_psnr},
+                       reran=("refine",))
+
+
+def test_orderings_say_which_claims_hold():
+    rows = [_row("epsilon", "0.3", 20.0, 18.0, 18.54), _row("epsilon", "0.1", 19.0, 18.5, 18.29, {"x": 0.1})]
+    (claim,) = orderings(rows)
+    assert claim.startswith("[epsilon] 0.3 > 0.1 (paper PSNR 18.54 > 18.29)")
+    assert "psnr 20.00 vs 19.00: reproduced" in claim
+    assert "beyond_psnr 18.00 vs 18.50: NOT reproduced" in claim
+    text = ablation_markdown("tiny", rows)
+    assert "## epsilon" in text and "18.54" in text and "| 0.1 | 19.00" in text

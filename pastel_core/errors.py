@@ -8,13 +8,26 @@ from pathlib import Path
 
 
 class PastelError(Exception):
-    """Base class of every error pastel raises on purpose."""
+    """Base class of every error pastel raises on purpose.
+
+    Subclasses whose constructor takes other arguments than the message keep
+    them in ``_init_args`` so the error survives pickling: a scene that fails
+    in a process-pool worker reaches the parent as the same typed error.
+    """
+
+    _init_args: tuple | None = None
+
+    def __reduce__(self):
+        if self._init_args is None:
+            return super().__reduce__()
+        return (self.__class__, self._init_args, self.__dict__)
 
 
 class ShapeError(PastelError, ValueError):
     """An array has the wrong shape."""
 
     def __init__(self, what: str, actual_shape: tuple, expected_shape: str) -> None:
+        self._init_args = (what, tuple(actual_shape), expected_shape)
         self.actual_shape = tuple(actual_shape)
         self.expected_shape = expected_shape
         super().__init__(f"{what}: shape {self.actual_shape} but expected {expected_shape}")
@@ -28,6 +41,7 @@ class ArtifactError(PastelError):
     """A stored artifact is missing, altered or malformed."""
 
     def __init__(self, path: Path | str, problem: str) -> None:
+        self._init_args = (path, problem)
         self.path = Path(path)
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
@@ -37,6 +51,7 @@ class SceneError(PastelError):
     """A scene folder on disk is incomplete or malformed."""
 
     def __init__(self, path: Path | str, problem: str) -> None:
+        self._init_args = (path, problem)
         self.path = Path(path)
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")

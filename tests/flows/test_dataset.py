@@ -91,3 +91,18 @@ def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, da
     assert "c-broken" in result.stdout and "failed" in result.stdout
     log = errors[0].rsplit("log: ", 1)[1].rstrip(")")
     assert "training depth is missing" in open(log).read()
+
+
+def test_worker_processes_share_one_server(dataset_root, tmp_path):
+    """--workers 2: scenes run in a process pool whose workers use the CLI's one local server."""
+    result = _pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
+                     "smoke", "--workers", "2", "--only", "a-tiny0", "c-broken",
+                     env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})  # a worker's own server would say so on stderr
+    assert result.returncode == 1, result.stderr[-3000:]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),
+                                                                       ("c-broken", "failed")]
+    assert summary["scenes"][0]["metrics"]["psnr"] > 15
+    assert "Starting temporary server" not in result.stderr  # no worker started its own
+    (log,) = (tmp_path / "work" / "logs").glob("dataset-*.log")
+    assert log.read_text().count("Starting temporary server") == 1  # the CLI's shared one

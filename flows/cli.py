@@ -6,7 +6,7 @@
     pastel benchmark ROOT --out OUT --dataset dycheck --preset default   nightly benchmark (exit 3 on regression)
     pastel ablate SCENE --out OUT [--groups components epsilon ...]     the paper's ablation tables
     pastel eval PRED_DIR SCENE --protocol dycheck [--json]               score a folder of predictions
-    pastel synth OUT --preset tiny --seed 0      generate a synthetic DyCheck-layout scene
+    pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--layout kubric4d, nsff, video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel bench {synth,panorama,warp,prior,raster,pipeline} [--json]    benchmarks (JSON on stdout)
 
@@ -112,9 +112,11 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     _add_common(p)
     _add_params(p)
 
-    p = sub.add_parser("synth", help="generate a synthetic scene in the DyCheck iPhone layout")
-    p.add_argument("out", type=Path)
+    p = sub.add_parser("synth", help="generate a synthetic scene (DyCheck iPhone layout, or another one)")
+    p.add_argument("out", type=Path, help="scene folder (a video file for --layout video)")
     p.add_argument("--preset", default="tiny", choices=["tiny", "demo", "bench"])
+    p.add_argument("--layout", default="dycheck", choices=["dycheck", "kubric4d", "nsff", "video", "images"],
+                   help="write the scene in this dataset layout (default: DyCheck iPhone)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
 

@@ -141,10 +141,21 @@ def cmd_ablate(args: argparse.Namespace) -> int:
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
+    import shutil
+    import tempfile
+
+    from pastel_core.synth.export import export_scene
     from pastel_core.synth.generate import generate_scene
 
-    summary = generate_scene(args.out, args.preset, args.seed)
-    print(json.dumps(summary.model_dump(mode="json"), indent=2))
+    if args.layout == "dycheck":
+        summary = generate_scene(args.out, args.preset, args.seed)
+    else:
+        with tempfile.TemporaryDirectory(dir=Path(args.out).resolve().parent, prefix=".synth-") as tmp:
+            summary = generate_scene(Path(tmp) / "dycheck", args.preset, args.seed)
+            export_scene(Path(tmp) / "dycheck", args.out, args.layout)
+            shutil.rmtree(Path(tmp) / "dycheck")
+        summary = summary.model_copy(update={"out_dir": Path(args.out)})
+    print(json.dumps({**summary.model_dump(mode="json"), "layout": args.layout}, indent=2))
     return 0
 
 

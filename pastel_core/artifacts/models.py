@@ -59,6 +59,10 @@ class Sim3(BaseModel):
 
 class SceneKind(enum.StrEnum):
     DYCHECK = "dycheck"
+    KUBRIC4D = "kubric4d"
+    NSFF = "nsff"
+    VIDEO = "video"
+    IMAGES = "images"
 
 
 class SceneSource(BaseModel):
@@ -85,8 +89,12 @@ class SplitArtifact(BaseModel):
     camera_ids: tuple[int, ...] = Field(description="Physical camera of each frame (DyCheck: 0 train, 1-2 val).")
     width: int = Field(gt=0, description="Image width in pixels at the scene's factor.")
     height: int = Field(gt=0, description="Image height in pixels at the scene's factor.")
-    cam_from_world: ArtifactRef = Field(description="npy float64 [N, 4, 4], OpenCV axes, world in metres.")
-    intrinsics: ArtifactRef = Field(description="npy float64 [N, 3, 3], pixels at the scene's factor, centre origin.")
+    cam_from_world: ArtifactRef | None = Field(
+        None, description="npy float64 [N, 4, 4], OpenCV axes, world in metres (scene units when the scene's "
+                          "metric_scale is false); None until the estimate stage when the dataset has none.")
+    intrinsics: ArtifactRef | None = Field(
+        None, description="npy float64 [N, 3, 3], pixels at the scene's factor, centre origin; None until "
+                          "estimated.")
     rgb: ArtifactRef | None = Field(None, description="npy uint8 [N, H, W, 3], RGB as captured.")
     depth_m: ArtifactRef | None = Field(None, description="npy float32 [N, H, W], z-depth in metres, 0 = invalid.")
     dynamic_mask: ArtifactRef | None = Field(None, description="npy bool [N, H, W], True = moving object.")
@@ -116,18 +124,26 @@ class IngestStats(BaseModel):
 
 
 class SceneArtifact(BaseModel):
-    """Output of the ingest stage: a validated scene in pastel's conventions."""
+    """A validated scene in pastel's conventions: the ingest stage's output (with what the dataset
+    lacks left ``None``) and, complete, the estimate stage's."""
 
     model_config = _FROZEN
-    schema_version: Literal[1] = 1
+    schema_version: Literal[2] = 2
     source: SceneSource
     factor: int = Field(ge=1, description="Image downscale factor relative to the dataset's 1x (DyCheck: 2).")
     fps: float = Field(gt=0, description="Frame rate of the capture.")
-    world_up: tuple[float, float, float] = Field(description="Unit up vector in world coordinates.")
+    world_up: tuple[float, float, float] | None = Field(
+        description="Unit up vector in world coordinates; None = not known (estimated from the cameras).")
     normalized_from_world: Sim3 = Field(
         description="The dataset's normalisation (DyCheck scene.json), recorded, not applied.")
-    near_m: float = Field(gt=0, description="Near plane in world metres.")
-    far_m: float = Field(gt=0, description="Far plane in world metres.")
+    near_m: float | None = Field(gt=0, description="Near plane in world metres, when the dataset gives one.")
+    far_m: float | None = Field(gt=0, description="Far plane in world metres, when the dataset gives one.")
+    metric_scale: bool = Field(True, description="False when poses and depth are in arbitrary scene units "
+                                                 "(structure from motion without metric depth).")
+    estimated: dict[str, str] = Field(default_factory=dict,
+                                      description="Quantity -> backend for what the estimate stage computed "
+                                                  "(poses, intrinsics, depth, dynamic_mask); empty = all "
+                                                  "from the dataset.")
     splits: dict[str, SplitArtifact] = Field(description="Splits by name; 'train' always present.")
     stats: IngestStats
 

@@ -10,13 +10,13 @@ import json
 from pathlib import Path
 from typing import Any, TypeVar
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from pastel_core.errors import ArtifactError, SceneError
 from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio.images import read_png
+from pastel_core.fileio.resample import resize_depth
 
 _M = TypeVar("_M", bound=BaseModel)
 _Vec3 = tuple[float, float, float]
@@ -136,10 +136,7 @@ def read_depth(root: Path, factor: int, item: str, expected_wh: tuple[int, int])
     path = layout.depth_path(root, factor, item)
     if not path.is_file() and factor != 1 and layout.depth_path(root, 1, item).is_file():
         w1, h1 = expected_wh[0] * factor, expected_wh[1] * factor
-        depth_1x = read_depth(root, 1, item, (w1, h1))
-        valid = cv2.resize((depth_1x > 0).astype(np.float32), expected_wh, interpolation=cv2.INTER_AREA)
-        depth = cv2.resize(depth_1x, expected_wh, interpolation=cv2.INTER_AREA)
-        return np.where(valid >= 1.0 - 1e-6, depth, 0.0).astype(np.float32)
+        return resize_depth(read_depth(root, 1, item, (w1, h1)), expected_wh)
     if not path.is_file():
         raise SceneError(path, "depth file is missing")
     try:

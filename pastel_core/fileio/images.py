@@ -111,3 +111,35 @@ def read_exr(path: Path, channel_names: tuple[str, ...] | None = None) -> np.nda
     if missing:
         raise ArtifactError(path, f"EXR lacks channels {missing}; it has {names}")
     return pixels[..., [names.index(c) for c in channel_names]]
+
+
+def read_scene_rgb(path: Path, expected_wh: tuple[int, int] | None = None) -> np.ndarray:
+    """A dataset's colour frame (PNG or JPEG, 8-bit RGB or RGBA) as uint8 RGB ``[H, W, 3]``.
+
+    Raises:
+        SceneError: naming the file when it is missing, undecodable, not 8-bit colour, or not
+            ``expected_wh`` (W, H) in size.
+    """
+    from pastel_core.errors import SceneError
+
+    try:
+        image = read_png(path)
+    except ArtifactError as exc:
+        raise SceneError(path, exc.problem) from None
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[-1] not in (3, 4):
+        raise SceneError(path, f"image {image.shape} {image.dtype} but expected 8-bit RGB or RGBA")
+    if expected_wh is not None and (image.shape[1], image.shape[0]) != tuple(expected_wh):
+        raise SceneError(path, f"size {image.shape[1]}x{image.shape[0]} (WxH) but expected "
+                               f"{expected_wh[0]}x{expected_wh[1]}")
+    return np.ascontiguousarray(image[..., :3])
+
+
+def read_scene_mask(path: Path) -> np.ndarray:
+    """A dataset's 0/255 mask image as bool ``[H, W]`` (first channel > 0)."""
+    from pastel_core.errors import SceneError
+
+    try:
+        image = read_png(path)
+    except ArtifactError as exc:
+        raise SceneError(path, exc.problem) from None
+    return (image[..., 0] if image.ndim == 3 else image) > 0

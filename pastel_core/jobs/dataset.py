@@ -9,6 +9,7 @@ from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.jobs import DatasetSummary, Metrics, SceneOutcome, SceneStatus
 from pastel_core.artifacts.report import RunReport, StageStatus
 from pastel_core.errors import SceneError
+from pastel_core.scenes.casual import VIDEO_SUFFIXES
 from pastel_core.scenes.source import detect_kind
 
 #: The headline metrics, in table order.
@@ -19,7 +20,8 @@ LOWER_IS_BETTER = frozenset({"lpips", "mlpips", "beyond_lpips", "beyond_lpips_un
 
 def discover_scenes(root: Path) -> list[Path]:
     """The scenes of a dataset root, by name: the root itself when it is one scene, else every non-hidden
-    sub-folder (a sub-folder that is not a valid scene fails on its own in the job, the others go on).
+    sub-folder and video file (a sub-folder that is not a valid scene fails on its own in the job, the
+    others go on).
 
     Raises:
         SceneError: if ``root`` is not a folder or holds no sub-folder.
@@ -32,9 +34,10 @@ def discover_scenes(root: Path) -> list[Path]:
         return [root]
     except SceneError:
         pass
-    scenes = sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith((".", "_")))
+    scenes = sorted(p for p in root.iterdir() if not p.name.startswith((".", "_"))
+                    and (p.is_dir() or p.suffix.lower() in VIDEO_SUFFIXES))
     if not scenes:
-        raise SceneError(root, "no scene folders in the dataset root (expected one sub-folder per scene)")
+        raise SceneError(root, "no scenes in the dataset root (expected one sub-folder or video file per scene)")
     return scenes
 
 

@@ -36,7 +36,7 @@ def build_panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: Artif
     if train.depth_m is None:
         raise StageError(f"scene {scene.source.name}: the panorama needs training depth, and the scene has none")
     start = time.perf_counter()
-    use_up = cfg.use_dataset_up
+    use_up = cfg.use_dataset_up and scene.world_up is not None
     inputs = PanoramaInputs(
         depth_m=store.get_array(train.depth_m, mmap=True), rgb=store.get_array(train.rgb, mmap=True),
         cam_from_world=torch.from_numpy(store.get_array(train.cam_from_world)),

@@ -14,12 +14,13 @@ import torch
 from jaxtyping import Float
 from torch import Tensor
 
-from pastel_core.artifacts.models import Sim3
+from pastel_core.artifacts.models import SceneSource, Sim3
 from pastel_core.errors import ConventionError, SceneError
 from pastel_core.fileio import dycheck as reader
 from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.geometry.camera import scale_intrinsics, scaled_image_size
 from pastel_core.geometry.convert import cam_from_world_from_nerfies, intrinsics_from_nerfies
+from pastel_core.scenes.frames import LoadedScene, LoadedSplit
 
 DYCHECK_EVAL_FACTOR = 2
 
@@ -115,3 +116,44 @@ def open_dycheck(root: Path, factor: int = DYCHECK_EVAL_FACTOR,
         normalized_from_world=Sim3(scale=scale, translation=tuple((-scale * center).tolist())),
         near_m=scene_json.near / scale, far_m=scene_json.far / scale, splits=result,
     )
+
+
+def _optional_masks(paths: list[Path], wh: tuple[int, int]):
+    """A reader when every frame has a mask, None when none has; some is an error."""
+    present = [p.is_file() for p in paths]
+    if not any(present):
+        return None
+    if not all(present):
+        raise SceneError(paths[present.index(False)],
+                         f"mask is missing while {sum(present)} of {len(paths)} frames have one")
+    return lambda i: reader.read_mask(paths[i], wh)
+
+
+def _loaded_split(root: Path, factor: int, cams: SplitCameras) -> LoadedSplit:
+    name, wh, items = cams.name, (cams.width, cams.height), cams.item_ids
+    depth = None
+    if name == "train" and any(layout.depth_path(root, g, items[0]).is_file() for g in (factor, 1)):
+        depth = lambda i: reader.read_depth(root, factor, items[i], wh)  # noqa: E731
+    evaluation = name != "train"
+    return LoadedSplit(
+        name=name, item_ids=items, time_ids=cams.time_ids, camera_ids=cams.camera_ids,
+        width=cams.width, height=cams.height, cam_from_world=cams.cam_from_world.numpy(),
+        intrinsics=cams.intrinsics.numpy(), rgb=lambda i: reader.read_rgb(root, factor, items[i], wh),
+        depth_m=depth,
+        dynamic_mask=_optional_masks([layout.dynamic_mask_path(root, factor, i) for i in items], wh),
+        covisible=_optional_masks([layout.covisible_path(root, factor, name, i) for i in items], wh)
+        if evaluation else None,
+        unseen=_optional_masks([layout.unseen_path(root, factor, name, i) for i in items], wh)
+        if evaluation else None,
+    )
+
+
+def load_dycheck(source: SceneSource, factor: int, splits: tuple[str, ...]) -> LoadedScene:
+    """A DyCheck-layout scene (real or synthetic) with its frame readers."""
+    root = Path(source.root)
+    scene = open_dycheck(root, factor, splits)
+    loaded = {name: _loaded_split(root, factor, cams) for name, cams in scene.splits.items()}
+    return LoadedScene(source=source, factor=factor, fps=scene.fps, world_up=scene.world_up,
+                       near_m=scene.near_m, far_m=scene.far_m, splits=loaded,
+                       normalized_from_world=scene.normalized_from_world,
+                       missing_depth=layout.depth_path(root, factor, loaded["train"].item_ids[0]))

@@ -1,4 +1,4 @@
-"""Recognise a scene folder and fingerprint its content.
+"""Recognise a scene (folder or video file) and fingerprint its content.
 
 The fingerprint (SHA-256 over every file's relative path, size and bytes) is
 what the ingest stage's cache key is built from, so editing, adding or
@@ -12,33 +12,49 @@ from pathlib import Path
 from pastel_core.artifacts.models import SceneKind, SceneSource
 from pastel_core.errors import SceneError
 from pastel_core.fileio import dycheck_layout as layout
+from pastel_core.fileio import kubric, llff
+from pastel_core.fileio.llff import image_files
+from pastel_core.scenes.casual import VIDEO_SUFFIXES
 
 _CHUNK = 1 << 22
 
 
 def detect_kind(root: Path) -> SceneKind:
-    """The dataset layout of ``root``.
+    """The dataset layout of ``root`` (a scene folder, or a video file).
 
     Raises:
-        SceneError: if ``root`` is not a folder or no known layout matches.
+        SceneError: if ``root`` does not exist or no known layout matches.
     """
     root = Path(root)
+    if root.is_file():
+        if root.suffix.lower() in VIDEO_SUFFIXES:
+            return SceneKind.VIDEO
+        raise SceneError(root, f"a file scene must be a video ({', '.join(VIDEO_SUFFIXES)})")
     if not root.is_dir():
         raise SceneError(root, "scene folder does not exist" if not root.exists() else "is not a folder")
     if layout.dataset_json_path(root).exists() or (root / "camera").is_dir():
         return SceneKind.DYCHECK
-    raise SceneError(root, "not a recognised scene layout (expected DyCheck iPhone: "
-                           "dataset.json, camera/, splits/, rgb/)")
+    if kubric.is_kubric_scene(root):
+        return SceneKind.KUBRIC4D
+    if llff.is_llff_scene(root):
+        return SceneKind.NSFF
+    if image_files(root):
+        return SceneKind.IMAGES
+    raise SceneError(root, "not a recognised scene layout (expected DyCheck iPhone: dataset.json, camera/, "
+                           "splits/, rgb/; Kubric-4D: scn*_p0_v*.json, frames_p0_v*/; NSFF/LLFF: "
+                           "poses_bounds.npy, images/; a video file; or a folder of images)")
 
 
 def fingerprint_folder(root: Path) -> tuple[str, int, int]:
-    """``(sha256, num_files, total_bytes)`` over all regular files under root,
-    in sorted relative-path order. Symbolic links to folders are not followed."""
+    """``(sha256, num_files, total_bytes)`` over all regular files under root (or of root itself when it is
+    a file), in sorted relative-path order. Symbolic links to folders are not followed."""
     root = Path(root)
     digest = hashlib.sha256()
     num_files = total = 0
     entries: list[str] = []
-    for dirpath, dirnames, filenames in os.walk(root):
+    if root.is_file():
+        entries, root = [root.name], root.parent
+    for dirpath, dirnames, filenames in os.walk(root) if not entries else ():
         dirnames.sort()
         for name in filenames:
             entries.append(os.path.relpath(os.path.join(dirpath, name), root))
@@ -61,5 +77,6 @@ def describe_scene(root: Path) -> SceneSource:
     root = Path(root).resolve()
     kind = detect_kind(root)
     sha, num_files, total = fingerprint_folder(root)
-    return SceneSource(kind=kind, name=root.name, root=str(root), fingerprint=sha,
+    name = root.stem if root.is_file() else root.name
+    return SceneSource(kind=kind, name=name, root=str(root), fingerprint=sha,
                        num_files=num_files, total_bytes=total)

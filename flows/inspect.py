@@ -12,7 +12,8 @@ from pastel_core.fileio.dycheck import read_json
 from pastel_core.scenes.summary import summarize_scene
 
 #: Manifest model of each stage's ``stages/<name>.json``.
-STAGE_MANIFESTS = {"ingest": SceneArtifact, "panorama": PanoramaArtifact, "trajectory": TrajectoryArtifact}
+STAGE_MANIFESTS = {"ingest": SceneArtifact, "estimate": SceneArtifact, "panorama": PanoramaArtifact,
+                   "trajectory": TrajectoryArtifact}
 
 
 def inspect_run(run_dir: Path) -> dict:

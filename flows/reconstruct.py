@@ -1,6 +1,6 @@
 """``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
 
-Stages so far: ingest (1), panorama (3), trajectory (4), expand (5a), prior (5b), fit (6a), refine (6b),
+Stages so far: ingest (1), estimate (2), panorama (3), trajectory (4), expand (5a), prior (5b), fit (6a), refine (6b),
 render (6c), evaluate (7); every later stage adds its task here, in pipeline order. ``evaluate`` scores
 the refined 4D scene ("pastel"), the fitted one without the prior, and the warp + prior predictions.
 """
@@ -14,6 +14,7 @@ from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
+from tasks.estimate import estimate
 from tasks.evaluate import evaluate
 from tasks.expand import expand
 from tasks.fit import fit
@@ -38,7 +39,8 @@ def reconstruct_scene(
     source = None
     try:
         source = describe_scene(scene)
-        scene_artifact = runner.run("ingest", ingest, source, params.ingest, store)
+        ingested = runner.run("ingest", ingest, source, params.ingest, store)
+        scene_artifact = runner.run("estimate", estimate, ingested, params.estimate, store)
         pano = runner.run("panorama", panorama, scene_artifact, params.panorama, store)
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
         expanded = runner.run("expand", expand, scene_artifact, plan, params.expand, store)

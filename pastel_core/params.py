@@ -13,6 +13,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from pastel_core.errors import ConfigError
+from pastel_core.estimate.stage import EstimateConfig
 from pastel_core.evaluate.stage import EvaluateConfig
 from pastel_core.expand.stage import ExpandConfig
 from pastel_core.gaussians.fit import FitConfig
@@ -31,6 +32,8 @@ class ReconstructParams(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     ingest: IngestConfig = Field(default_factory=IngestConfig, description="Stage 1: ingest and validate the scene.")
+    estimate: EstimateConfig = Field(default_factory=EstimateConfig,
+                                     description="Stage 2: estimate poses and dynamic masks the dataset lacks.")
     panorama: PanoramaConfig = Field(default_factory=PanoramaConfig, description="Stage 3: panoramic alignment.")
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig, description="Stage 4: trajectories.")
     expand: ExpandConfig = Field(default_factory=ExpandConfig, description="Stage 5a: comprehensive view expansion.")

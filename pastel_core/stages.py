@@ -28,6 +28,7 @@ _GAUSSIANS = ("gaussians/__init__.py", "gaussians/model.py", "gaussians/motion.p
 
 STAGES: dict[str, StageInfo] = {
     "ingest": StageInfo("ingest", ("scenes", "fileio", "geometry", "artifacts", "errors.py"), 1),
+    "estimate": StageInfo("estimate", ("estimate", "fileio", "geometry", "artifacts", "errors.py"), 1),
     "panorama": StageInfo("panorama", ("panorama", "fileio", "geometry", "artifacts", "errors.py"), 1),
     "trajectory": StageInfo("trajectory", ("trajectory", "panorama", "viz", "fileio", "geometry", "artifacts",
                                            "errors.py"), 1),

@@ -38,8 +38,8 @@ def test_every_variant_runs_and_has_its_paper_row(table):
 def test_variants_share_cached_stages(table):
     result, _ = table
     rows = {(r.group, r.variant): r for r in result.rows}
-    assert rows[("components", "Full model")].reran == ("ingest", "panorama", "trajectory", "expand", "prior", "fit",
-                                                        "refine", "render", "evaluate")
+    assert rows[("components", "Full model")].reran == ("ingest", "estimate", "panorama", "trajectory", "expand",
+                                                        "prior", "fit", "refine", "render", "evaluate")
     for eps in ("0.1", "0.5"):
         assert rows[("epsilon", eps)].reran == ("refine", "render", "evaluate")
     assert rows[("components", "w/o strategic supervision")].reran == ("refine", "render", "evaluate")

@@ -43,7 +43,7 @@ def test_run_twice_then_inspect(tiny_scene, tmp_path):
         assert result.returncode == 0, result.stderr[-3000:]
     assert "cached" in result.stdout and "| pastel |" in result.stdout  # the metric table
     report = json.loads((tmp_path / "b" / "report.json").read_text())
-    assert [s["cache_hit"] for s in report["stages"]] == [True] * 9
+    assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
     assert (work / "prefect" / "prefect.db").exists()
     assert (work / "store" / "prefect" / "results").is_dir()
     assert (work / "cache" / "numba").is_dir()  # compiled kernels

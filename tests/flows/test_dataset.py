@@ -84,7 +84,7 @@ def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, da
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     cached = {s["scene"]: s["cached_stages"] for s in summary["scenes"]}
-    assert cached == {"a-tiny0": 9, "b-tiny1": 9, "c-broken": 0}
+    assert cached == {"a-tiny0": 10, "b-tiny1": 10, "c-broken": 0}
     errors = [line for line in result.stderr.splitlines() if line.startswith("pastel:")]
     assert len(errors) == 1 and "c-broken failed: ingest: SceneError" in errors[0] and "log: " in errors[0]
     assert "Traceback" not in result.stderr

@@ -30,7 +30,8 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     first, out1 = run(tiny_scene_copy, "run1")
     assert first.status == "completed"
     assert [(s.name, s.status.value) for s in first.stages] == [
-        ("ingest", "completed"), ("panorama", "completed"), ("trajectory", "completed"), ("expand", "completed"),
+        ("ingest", "completed"), ("estimate", "completed"), ("panorama", "completed"), ("trajectory", "completed"),
+        ("expand", "completed"),
         ("prior", "completed"), ("fit", "completed"), ("refine", "completed"), ("render", "completed"),
         ("evaluate", "completed")]
     for name in ("panorama", "coverage", "top_view"):
@@ -55,21 +56,21 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
 
     second, _ = run(tiny_scene_copy, "run2")
     assert all(s.cache_hit for s in second.stages)
-    assert [s.status.value for s in second.stages] == ["cached"] * 9
+    assert [s.status.value for s in second.stages] == ["cached"] * 10
 
     # A damaged store object is detected and the stage recomputed.
     damaged = store.path_of(manifest.splits["train"].depth_m)
     os.chmod(damaged, 0o644)
     damaged.unlink()
     third, _ = run(tiny_scene_copy, "run3")
-    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 8
+    assert [s.status.value for s in third.stages] == ["completed"] + ["cached"] * 9
     assert store.is_intact(manifest.splits["train"].depth_m)
 
     # Editing the scene changes its fingerprint: no stale cache hit.
     (tiny_scene_copy / "extra.json").write_text(
         (tiny_scene_copy / "extra.json").read_text().replace('"fps": 30.0', '"fps": 24.0'))
     fourth, out4 = run(tiny_scene_copy, "run4")
-    assert [s.status.value for s in fourth.stages] == ["completed"] * 9
+    assert [s.status.value for s in fourth.stages] == ["completed"] * 10
     assert SceneArtifact.model_validate_json((out4 / "stages" / "ingest.json").read_text()).fps == 24.0
 
 

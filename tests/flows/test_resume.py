@@ -62,7 +62,7 @@ def test_sigkill_mid_stage_then_resume_equals_uninterrupted(tiny_scene, tmp_path
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     report = json.loads((tmp_path / "crashed" / "report.json").read_text())
     hits = {s["name"]: s["cache_hit"] for s in report["stages"]}
-    assert all(hits[s] for s in ("ingest", "panorama", "trajectory", "expand", "prior")), hits
+    assert all(hits[s] for s in ("ingest", "estimate", "panorama", "trajectory", "expand", "prior")), hits
     assert not any(hits[s] for s in ("fit", "refine", "render", "evaluate")), hits
 
     clean = subprocess.run(_cmd(tiny_scene, tmp_path / "clean", tmp_path / "work2"), cwd=ROOT, env=_env(),

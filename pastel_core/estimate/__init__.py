@@ -1,0 +1,2 @@
+"""Stage 2, estimate: what a dataset does not ship (poses, intrinsics, depth, optical flow, dynamic masks),
+each from a backend chosen in config (shared/notes/estimators.md)."""

@@ -1,0 +1,194 @@
+"""Camera poses (and intrinsics when unknown) by pycolmap structure from motion.
+
+SIFT on the CPU, sequential matching for videos (``overlap`` neighbours, no
+loop detection: the vocabulary tree would be downloaded) and exhaustive
+matching for short clips, incremental mapping with a fixed seed; the largest
+model is kept. Known intrinsics are fixed (PINHOLE), unknown ones are one
+shared SIMPLE_PINHOLE camera refined by bundle adjustment (pastel has no lens
+distortion). Measured on a textured synthetic clip: 24/24 frames registered,
+ATE 1.0 cm over a 1.46 m path (shared/notes/estimators.md sec. 3.3). The
+scale is arbitrary (``scaled``/``metric_scale_from`` fix it from metric depth).
+
+Frames SfM leaves unregistered between registered ones get poses
+interpolated (SLERP and linear) from their registered neighbours; fewer than
+``min_registered_fraction`` registered frames, or none at all (a camera that
+only rotates, too little texture), is a ``StageError`` saying so.
+"""
+
+import logging
+import math
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from pastel_core.errors import StageError
+from pastel_core.fileio.images import write_png
+from pastel_core.geometry.se3 import interpolate_cam_from_world
+
+log = logging.getLogger(__name__)
+
+
+class ColmapConfig(BaseModel):
+    """pycolmap structure-from-motion settings."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    exhaustive_max_frames: int = Field(40, ge=2, description="Match every pair up to this many frames, "
+                                                             "else sequentially.")
+    overlap: int = Field(8, ge=1, description="Sequential matching: neighbours matched per frame.")
+    max_features: int = Field(4096, ge=256, description="SIFT features per frame.")
+    min_registered_fraction: float = Field(0.6, gt=0, le=1, description="Fail when fewer frames register.")
+    seed: int = Field(0, description="pycolmap's random seed (runs are deterministic with it).")
+    num_threads: int = Field(2, ge=1, description="CPU threads for extraction, matching and mapping.")
+
+
+@dataclass(frozen=True)
+class PoseResult:
+    cam_from_world: np.ndarray  # [N, 4, 4] float64, OpenCV axes, SfM units
+    intrinsics: np.ndarray  # [N, 3, 3] float64, pixel centres at 0
+    registered: np.ndarray  # [N] bool
+    sparse: list[tuple[np.ndarray, np.ndarray]]  # per frame (uv [M, 2] pixel centres at 0, z [M] SfM units)
+    num_points: int
+    reprojection_px: float
+    seconds: float
+
+    @property
+    def num_registered(self) -> int:
+        return int(self.registered.sum())
+
+    def metric_scale_from(self, depth_m: np.ndarray) -> float:
+        """Median of metric depth over SfM depth at the registered frames' sparse points."""
+        ratios = []
+        for i, (uv, z) in enumerate(self.sparse):
+            if not self.registered[i] or not len(z):
+                continue
+            col = np.clip(np.round(uv[:, 0]).astype(int), 0, depth_m.shape[2] - 1)
+            row = np.clip(np.round(uv[:, 1]).astype(int), 0, depth_m.shape[1] - 1)
+            d = depth_m[i][row, col]
+            ok = (d > 0) & (z > 0)
+            ratios.append(d[ok] / z[ok])
+        values = np.concatenate(ratios) if ratios else np.zeros(0)
+        if not len(values):
+            raise StageError("no sparse SfM point falls on valid dataset depth: cannot fix the SfM scale")
+        return float(np.median(values))
+
+    def scaled(self, scale: float) -> np.ndarray:
+        out = self.cam_from_world.copy()
+        out[:, :3, 3] *= scale
+        return out
+
+
+def _fill_unregistered(poses: np.ndarray, registered: np.ndarray) -> np.ndarray:
+    idx = np.flatnonzero(registered)
+    out = poses.copy()
+    for i in np.flatnonzero(~registered):
+        before, after = idx[idx < i], idx[idx > i]
+        if not len(before) or not len(after):
+            out[i] = poses[before[-1] if len(before) else after[0]]
+            continue
+        a, b = before[-1], after[0]
+        theta = torch.tensor([(i - a) / (b - a)], dtype=torch.float64)
+        out[i] = interpolate_cam_from_world(torch.from_numpy(poses[a]), torch.from_numpy(poses[b]), theta)[0].numpy()
+    return out
+
+
+def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str = "scene") -> PoseResult:
+    """SfM over frames ``rgb [N, H, W, 3]`` (uint8); ``known_K [N, 3, 3]`` fixes the intrinsics."""
+    import pycolmap
+
+    start = time.perf_counter()
+    count = len(rgb)
+    quiet = pycolmap.logging.minloglevel
+    pycolmap.logging.minloglevel = max(quiet, 1)  # glog INFO is thousands of lines; warnings still show
+    try:
+        rec = _reconstruct(pycolmap, rgb, known_K, cfg, name)
+    finally:
+        pycolmap.logging.minloglevel = quiet
+    return _result(rec, count, known_K, cfg, name, time.perf_counter() - start)
+
+
+def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str):
+    count = len(rgb)
+    with tempfile.TemporaryDirectory(prefix="pastel-colmap-") as tmp:
+        tmp = Path(tmp)
+        images = tmp / "images"
+        names = [f"{i:05d}.png" for i in range(count)]
+        for i, file in enumerate(names):
+            write_png(images / file, np.asarray(rgb[i]))
+        database = tmp / "database.db"
+        pycolmap.set_random_seed(cfg.seed)
+        reader = pycolmap.ImageReaderOptions()
+        if known_K is not None:
+            K = known_K[0]  # one camera: COLMAP's principal point is corner-origin
+            reader.camera_model = "PINHOLE"
+            reader.camera_params = f"{K[0, 0]},{K[1, 1]},{K[0, 2] + 0.5},{K[1, 2] + 0.5}"
+        else:
+            reader.camera_model = "SIMPLE_PINHOLE"
+        extraction = pycolmap.FeatureExtractionOptions()
+        extraction.num_threads = cfg.num_threads
+        extraction.sift.max_num_features = cfg.max_features
+        pycolmap.extract_features(database, images, camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader,
+                                  extraction_options=extraction, device=pycolmap.Device.cpu)
+        matching = pycolmap.FeatureMatchingOptions()
+        matching.num_threads = cfg.num_threads
+        if count <= cfg.exhaustive_max_frames:
+            pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
+        else:
+            pairing = pycolmap.SequentialPairingOptions()
+            pairing.overlap = cfg.overlap
+            pairing.loop_detection = False
+            pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing,
+                                      device=pycolmap.Device.cpu)
+        options = pycolmap.IncrementalPipelineOptions()
+        options.num_threads = cfg.num_threads
+        options.random_seed = cfg.seed
+        options.mapper.random_seed = cfg.seed
+        if known_K is not None:
+            options.ba_refine_focal_length = False
+            options.ba_refine_principal_point = False
+        options.ba_refine_extra_params = False
+        (tmp / "sparse").mkdir()
+        models = pycolmap.incremental_mapping(database, images, tmp / "sparse", options)
+    if not models:
+        raise StageError(f"scene {name}: structure from motion registered no frame of {count} (a camera that "
+                         "only rotates, too little texture, or too little overlap between frames)")
+    return max(models.values(), key=lambda r: r.num_reg_images())
+
+
+def _result(rec, count: int, known_K: np.ndarray | None, cfg: ColmapConfig, name: str, seconds: float) -> PoseResult:
+    names = [f"{i:05d}.png" for i in range(count)]
+    registered = np.zeros(count, bool)
+    poses = np.tile(np.eye(4), (count, 1, 1))
+    sparse: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros((0, 2)), np.zeros(0))] * count
+    camera = next(iter(rec.cameras.values()))
+    K_est = np.asarray(camera.calibration_matrix(), np.float64).copy()
+    K_est[0, 2] -= 0.5
+    K_est[1, 2] -= 0.5
+    for image in rec.images.values():
+        if not image.has_pose:
+            continue
+        i = names.index(image.name)
+        registered[i] = True
+        poses[i, :3, :] = np.asarray(image.cam_from_world().matrix())
+        xyz = np.array([rec.points3D[p.point3D_id].xyz for p in image.points2D if p.has_point3D()]).reshape(-1, 3)
+        uv = np.array([p.xy for p in image.points2D if p.has_point3D()]).reshape(-1, 2) - 0.5
+        z = (xyz @ poses[i, :3, :3].T + poses[i, :3, 3])[:, 2] if len(xyz) else np.zeros(0)
+        sparse[i] = (uv, z)
+    fraction = registered.mean()
+    if fraction < cfg.min_registered_fraction:
+        raise StageError(f"scene {name}: structure from motion registered {registered.sum()} of {count} frames "
+                         f"(< {cfg.min_registered_fraction:.0%}); the camera may only rotate, or the frames have "
+                         "too little texture or overlap")
+    poses = _fill_unregistered(poses, registered)
+    K_all = np.repeat((known_K[:1] if known_K is not None else K_est[None]), count, axis=0)
+    errors = [pt.error for pt in rec.points3D.values()]
+    result = PoseResult(cam_from_world=poses, intrinsics=K_all, registered=registered, sparse=sparse,
+                        num_points=len(rec.points3D), reprojection_px=float(np.mean(errors)) if errors else math.nan,
+                        seconds=seconds)
+    log.info("colmap %s: %d/%d frames, %d points, %.2f px, %.1f s", name, result.num_registered, count,
+             result.num_points, result.reprojection_px, result.seconds)
+    return result

@@ -1,0 +1,17 @@
+"""Stage 2, estimate: poses, intrinsics and dynamic masks the dataset does not ship."""
+
+from prefect import task
+
+from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.estimate.stage import EstimateConfig, estimate_scene
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from tasks.caching import stage_cache_policy
+from tasks.progress import StageProgress
+from tasks.slots import stage_body
+
+
+@task(name="estimate", cache_policy=stage_cache_policy("estimate"), persist_result=True, result_serializer="json")
+def estimate(scene: SceneArtifact, cfg: EstimateConfig, store: StoreSpec) -> SceneArtifact:
+    """The scene completed with estimated cameras and dynamic masks (unchanged when it needs none)."""
+    with stage_body():
+        return estimate_scene(scene, cfg, ArtifactStore(store), StageProgress("estimate", scene.source.name))

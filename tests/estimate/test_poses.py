@@ -1,0 +1,59 @@
+"""pycolmap poses on a textured scene, their accuracy measure, and the failure path."""
+
+import numpy as np
+import pytest
+import torch
+
+from pastel_core.errors import StageError
+from pastel_core.estimate.accuracy import centres, similarity_alignment, trajectory_error
+from pastel_core.estimate.poses import ColmapConfig, estimate_poses
+from pastel_core.geometry.se3 import axis_angle_to_rotmat
+
+
+def _similar(cam_from_world, scale, rot, shift):
+    """The same cameras in a world x' = s R x + t."""
+    out = cam_from_world.copy()
+    world_from_new = np.eye(4)
+    world_from_new[:3, :3] = rot.T / scale
+    world_from_new[:3, 3] = -rot.T @ shift / scale
+    out = cam_from_world @ world_from_new
+    out[:, :3, :] /= np.cbrt(np.linalg.det(out[:, :3, :3]))[:, None, None]  # keep R orthonormal, t / s
+    return out
+
+
+def test_similarity_alignment_recovers_a_known_transform():
+    rng = np.random.default_rng(1)
+    points = rng.normal(size=(30, 3))
+    rot = axis_angle_to_rotmat(torch.tensor([0.3, -0.2, 0.5], dtype=torch.float64)).numpy()
+    target = 2.5 * points @ rot.T + np.array([1.0, -2.0, 0.5])
+    sim = similarity_alignment(points, target)
+    np.testing.assert_allclose(sim[:3, :3], 2.5 * rot, atol=1e-9)
+    np.testing.assert_allclose(sim[:3, 3], [1.0, -2.0, 0.5], atol=1e-9)
+
+
+def test_trajectory_error_is_zero_for_a_similar_trajectory(demo_train):
+    truth = demo_train["cam_from_world"]
+    rot = axis_angle_to_rotmat(torch.tensor([0.1, 0.7, -0.3], dtype=torch.float64)).numpy()
+    moved = _similar(truth, 0.3, rot, np.array([0.5, 1.0, -1.0]))
+    np.testing.assert_allclose(centres(moved), 0.3 * centres(truth) @ rot.T + [0.5, 1.0, -1.0], atol=1e-9)
+    err = trajectory_error(moved, truth)
+    assert err.ate_rms < 1e-9 and err.rotation_deg < 1e-5 and err.scale == pytest.approx(1 / 0.3)
+
+
+def test_colmap_registers_the_demo_frames(demo_train):
+    d = demo_train
+    result = estimate_poses(d["rgb"], None, ColmapConfig())
+    assert result.num_registered == len(d["rgb"])
+    err = trajectory_error(result.cam_from_world, d["cam_from_world"])
+    assert err.ate_fraction < 0.03, err  # 1.8% measured on all 48 frames
+    assert err.rotation_deg < 0.5, err
+    assert result.intrinsics[0, 0, 0] == pytest.approx(d["K"][0, 0, 0], rel=0.03)  # self-calibrated focal
+    scale = result.metric_scale_from(d["depth"])
+    # the true depth at the sparse points against the trajectory's scale: 5-10% apart at 160x120
+    assert scale == pytest.approx(err.scale, rel=0.12)
+
+
+def test_colmap_on_a_textureless_clip_is_a_clear_error():
+    flat = np.full((6, 96, 128, 3), 128, np.uint8)
+    with pytest.raises(StageError, match="registered no frame of 6"):
+        estimate_poses(flat, None, ColmapConfig(), "grey")

@@ -1,0 +1,62 @@
+"""The estimate stage completes what a scene lacks, and only that."""
+
+import pytest
+
+from pastel_core.errors import StageError
+from pastel_core.estimate.accuracy import trajectory_error
+from pastel_core.estimate.stage import EstimateConfig, estimate_scene
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.scenes.source import describe_scene
+from pastel_core.synth import export
+
+
+def _ingest(path, tmp_path, factor=1):
+    store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
+    return ingest_scene(describe_scene(path), IngestConfig(factor=factor, require_depth=False), store), store
+
+
+def test_a_complete_scene_comes_out_unchanged(tiny_ingested):
+    scene, store = tiny_ingested
+    assert estimate_scene(scene, EstimateConfig(), store) is scene
+
+
+def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
+    scene, store = tiny_ingested
+    out = estimate_scene(scene, EstimateConfig(dynamic_mask="flow"), store)
+    assert out.estimated == {"dynamic_mask": "flow-dis"}
+    train = out.splits["train"]
+    assert train.dynamic_mask != scene.splits["train"].dynamic_mask
+    masks = store.get_array(train.dynamic_mask)
+    assert masks.dtype == bool and masks.shape == (train.num_frames, train.height, train.width)
+    assert out.stats.dynamic_fraction == pytest.approx(float(masks.mean()))
+    assert out.splits["val"] == scene.splits["val"]  # evaluation splits are never touched
+
+
+def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_path):
+    kubric = export.export_kubric(demo_train["root"], tmp_path / "scn00001")
+    scene, store = _ingest(kubric, tmp_path)
+    out = estimate_scene(scene, EstimateConfig(poses="colmap"), store)
+    assert out.metric_scale and "scaled" in out.estimated["poses"] and "colmap (48/48 registered" in out.estimated[
+        "poses"]
+    err = trajectory_error(store.get_array(out.splits["train"].cam_from_world), demo_train["cam_from_world"])
+    assert err.ate_fraction < 0.03 and err.scale == pytest.approx(1.0, abs=0.12)
+
+
+def test_a_video_without_depth_is_a_clear_error(demo_train, tmp_path):
+    images = export.export_images(demo_train["root"], tmp_path / "frames")
+    scene, store = _ingest(images, tmp_path)
+    with pytest.raises(StageError, match="poses='dataset' but the dataset has no camera poses"):
+        estimate_scene(scene, EstimateConfig(poses="dataset"), store)
+    with pytest.raises(StageError, match="no training depth"):
+        estimate_scene(scene, EstimateConfig(), store)
+
+
+def test_dataset_masks_required_but_absent(demo_train, tmp_path):
+    nsff = export.export_nsff(demo_train["root"], tmp_path / "nsff")
+    scene, store = _ingest(nsff, tmp_path)
+    assert scene.splits["train"].dynamic_mask is not None
+    no_masks = scene.model_copy(update={"splits": {"train": scene.splits["train"].model_copy(
+        update={"dynamic_mask": None})}})
+    with pytest.raises(StageError, match="dynamic_mask='dataset' but the dataset has none"):
+        estimate_scene(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), store)

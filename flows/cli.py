@@ -8,7 +8,7 @@
     pastel eval PRED_DIR SCENE --protocol dycheck [--json]               score a folder of predictions
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--layout kubric4d, nsff, video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
-    pastel bench {synth,panorama,warp,prior,raster,pipeline} [--json]    benchmarks (JSON on stdout)
+    pastel bench {synth,panorama,warp,prior,raster,pipeline,estimate} [--json]    benchmarks (JSON on stdout)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
 (repeatable; ``pastel run --help`` lists every key). Prefect is configured (offline, quiet, embedded
@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-BENCHES = ("synth", "panorama", "warp", "prior", "raster", "pipeline")
+BENCHES = ("synth", "panorama", "warp", "prior", "raster", "pipeline", "estimate")
 
 
 def _params_epilog() -> str:

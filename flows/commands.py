@@ -202,6 +202,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     elif args.name == "warp":
         from bench.warp import bench_warp
         result = bench_warp(args.scene)
+    elif args.name == "estimate":
+        from bench.estimate import bench_estimate
+        result = bench_estimate(args.scene)
     elif args.name == "pipeline":
         from bench.pipeline import bench_pipeline
         result = bench_pipeline(args.scene, args.work)

@@ -9,12 +9,18 @@ distortion). Measured on a textured synthetic clip: 24/24 frames registered,
 ATE 1.0 cm over a 1.46 m path (shared/notes/estimators.md sec. 3.3). The
 scale is arbitrary (``scaled``/``metric_scale_from`` fix it from metric depth).
 
+Small frames are upsampled by an integer factor before SIFT (``min_side_px``):
+on the ``demo`` scene at 160x120 this takes the ATE from 1.9% to 0.3% of the
+path and the per-frame rotation error from 0.14 to 0.04 degrees (x3), at 6x
+the time (7 s -> 46 s for 48 frames).
+
 Frames SfM leaves unregistered between registered ones get poses
 interpolated (SLERP and linear) from their registered neighbours; fewer than
 ``min_registered_fraction`` registered frames, or none at all (a camera that
 only rotates, too little texture), is a ``StageError`` saying so.
 """
 
+import dataclasses
 import logging
 import math
 import tempfile
@@ -22,12 +28,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.errors import StageError
 from pastel_core.fileio.images import write_png
+from pastel_core.geometry.camera import scale_intrinsics
 from pastel_core.geometry.se3 import interpolate_cam_from_world
 
 log = logging.getLogger(__name__)
@@ -44,6 +52,11 @@ class ColmapConfig(BaseModel):
     min_registered_fraction: float = Field(0.6, gt=0, le=1, description="Fail when fewer frames register.")
     seed: int = Field(0, description="pycolmap's random seed (runs are deterministic with it).")
     num_threads: int = Field(2, ge=1, description="CPU threads for extraction, matching and mapping.")
+    init_min_tri_angle_deg: float = Field(16.0, gt=0, description="Smallest triangulation angle of the initial "
+                                                                  "pair (COLMAP's 16; lower for slow videos).")
+    init_min_inliers: int = Field(100, ge=15, description="Inlier matches the initial pair needs (COLMAP's 100).")
+    min_side_px: int = Field(480, ge=0, description="Upsample smaller frames (bicubic, integer factor) until "
+                                                    "their longer side reaches this (0 = never).")
 
 
 @dataclass(frozen=True)
@@ -76,6 +89,10 @@ class PoseResult:
             raise StageError("no sparse SfM point falls on valid dataset depth: cannot fix the SfM scale")
         return float(np.median(values))
 
+    def median_sparse_depth(self) -> float:
+        z = np.concatenate([z for (_, z), ok in zip(self.sparse, self.registered, strict=True) if ok and len(z)])
+        return float(np.median(z[z > 0]))
+
     def scaled(self, scale: float) -> np.ndarray:
         out = self.cam_from_world.copy()
         out[:, :3, 3] *= scale
@@ -101,14 +118,24 @@ def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfi
     import pycolmap
 
     start = time.perf_counter()
-    count = len(rgb)
+    count, height, width = rgb.shape[:3]
+    up = max(1, -(-cfg.min_side_px // max(height, width))) if cfg.min_side_px else 1
+    if up > 1:
+        size = (width * up, height * up)
+        rgb = np.stack([cv2.resize(np.asarray(frame), size, interpolation=cv2.INTER_CUBIC) for frame in rgb])
+        known_K = None if known_K is None else scale_intrinsics(torch.from_numpy(known_K), 1.0 / up).numpy()
     quiet = pycolmap.logging.minloglevel
     pycolmap.logging.minloglevel = max(quiet, 1)  # glog INFO is thousands of lines; warnings still show
     try:
         rec = _reconstruct(pycolmap, rgb, known_K, cfg, name)
     finally:
         pycolmap.logging.minloglevel = quiet
-    return _result(rec, count, known_K, cfg, name, time.perf_counter() - start)
+    result = _result(rec, count, known_K, cfg, name, time.perf_counter() - start)
+    if up == 1:
+        return result
+    return dataclasses.replace(
+        result, intrinsics=scale_intrinsics(torch.from_numpy(result.intrinsics), float(up)).numpy(),
+        sparse=[((uv + 0.5) / up - 0.5, z) for uv, z in result.sparse])
 
 
 def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str):
@@ -147,6 +174,8 @@ def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: Col
         options.num_threads = cfg.num_threads
         options.random_seed = cfg.seed
         options.mapper.random_seed = cfg.seed
+        options.mapper.init_min_tri_angle = cfg.init_min_tri_angle_deg
+        options.mapper.init_min_num_inliers = cfg.init_min_inliers
         if known_K is not None:
             options.ba_refine_focal_length = False
             options.ba_refine_principal_point = False

@@ -1,13 +1,15 @@
 """The estimate stage: complete a scene with what its dataset did not ship.
 
-Order: cameras (poses and intrinsics), then depth, then dynamic masks (which
-need both). Each quantity the dataset has is kept unless the config asks for
-an estimate (``poses="colmap"`` on a scene with poses re-estimates them, which
-is how pose accuracy is measured on scenes with ground truth). What was
-estimated, and by which backend, is recorded in ``SceneArtifact.estimated``; a
-scene that needs nothing comes out unchanged, so later stages keep their cache.
+Order: cameras (poses and intrinsics, pycolmap), then depth (a plane sweep
+filled with the SfM points), then dynamic masks (which need both). Each
+quantity the dataset has is kept unless the config asks for an estimate
+(``poses="colmap"`` on a scene with poses re-estimates them, which is how pose
+accuracy is measured on scenes with ground truth). What was estimated, and by
+which backend, is recorded in ``SceneArtifact.estimated``; a scene that needs
+nothing comes out unchanged, so later stages keep their cache.
 """
 
+import logging
 from pathlib import Path
 from typing import Literal
 
@@ -16,10 +18,14 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.models import SceneArtifact, SplitArtifact
 from pastel_core.errors import StageError
+from pastel_core.estimate.depth import PlaneSweepConfig, multiview_depth
 from pastel_core.estimate.flow import make_flow
 from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
+from pastel_core.estimate.rotation import rotation_only_poses
 from pastel_core.fileio.store import ArtifactStore
+
+log = logging.getLogger(__name__)
 
 
 class EstimateConfig(BaseModel):
@@ -30,6 +36,9 @@ class EstimateConfig(BaseModel):
         "auto", description="Camera poses: the dataset's (auto, when it has them) or pycolmap SfM.")
     dynamic_mask: Literal["auto", "dataset", "flow", "none"] = Field(
         "auto", description="Dynamic masks: the dataset's (auto, when present), flow vs camera motion, or none.")
+    depth: Literal["auto", "dataset", "planesweep"] = Field(
+        "auto", description="Training depth: the dataset's (auto, when present) or a plane sweep over "
+                            "neighbouring frames filled with the SfM points.")
     flow: Literal["dis", "raft"] = Field("dis", description="Optical flow backend of the dynamic masks.")
     weights_dir: Path | None = Field(None, description="Folder of local model weights for learned backends "
                                                        "(RAFT: raft_large_C_T_SKHT_V2-ff5fadd5.pth).")
@@ -40,10 +49,46 @@ class EstimateConfig(BaseModel):
                                                                       "fraction of moving pixels are moving "
                                                                       "(0 = per-pixel votes only).")
     colmap: ColmapConfig = Field(ColmapConfig(), description="pycolmap structure from motion.")
+    rotation_fallback: bool = Field(True, description="When SfM cannot register the clip, model a camera that "
+                                                      "only rotates (chained homographies, constant depth).")
+    planesweep: PlaneSweepConfig = Field(PlaneSweepConfig(), description="Plane-sweep multi-view depth.")
 
 
 def _replace(split: SplitArtifact, **refs) -> SplitArtifact:
     return split.model_copy(update=refs)
+
+
+def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, rgb: np.ndarray,
+                   known_K: np.ndarray | None, why: str, progress) -> SceneArtifact:
+    """The scene as shot by a camera that only rotates (``estimate/rotation.py``), when SfM failed."""
+    log.warning("%s; falling back to a camera that only rotates", why)
+    result = rotation_only_poses(rgb, known_K, scene.source.name)
+    depth = np.ones(rgb.shape[:3], np.float32)
+    train = scene.splits["train"]
+    updates = {
+        "cam_from_world": store.put_array(result.cam_from_world, "cam_from_world float64 [N, 4, 4], OpenCV, "
+                                                                 "rotation only (centres at the origin)"),
+        "intrinsics": store.put_array(result.intrinsics, "K float64 [N, 3, 3], pixel centres at 0"),
+        "depth_m": store.put_array(depth, "z-depth float32 [N, H, W], constant 1 scene unit (rotation only)"),
+    }
+    estimated = {**scene.estimated, "poses": f"rotation-only fallback ({why.split(': ', 1)[-1].split(';')[0]}; "
+                                             f"median homography inliers {np.median(result.inlier_fractions):.0%}, "
+                                             f"{result.num_held} pairs held)",
+                 "depth": "constant (rotation only)"}
+    if known_K is None:
+        estimated["intrinsics"] = "default focal 1.2 x longer side"
+    if train.dynamic_mask is None and cfg.dynamic_mask in ("auto", "flow"):
+        flow = make_flow(cfg.flow, cfg.weights_dir)
+        masks = dynamic_masks(rgb, depth, result.intrinsics, result.cam_from_world, flow, gaps=cfg.mask_gaps,
+                              tau_px=cfg.mask_tau_px, tau_rel=cfg.mask_tau_rel, segment_fraction=0.0,
+                              progress=progress)  # constant depth has no segments
+        updates["dynamic_mask"] = store.put_array(masks, "dynamic mask bool [N, H, W], True = moving object "
+                                                         f"(flow '{cfg.flow}' vs camera rotation)")
+        estimated["dynamic_mask"] = f"flow-{cfg.flow}"
+    stats = scene.stats.model_copy(update={"depth_valid_fraction": 1.0, "dynamic_fraction": float(
+        store.get_array(updates["dynamic_mask"]).mean()) if "dynamic_mask" in updates else None})
+    return scene.model_copy(update={"splits": {**scene.splits, "train": _replace(train, **updates)},
+                                    "estimated": estimated, "metric_scale": False, "stats": stats})
 
 
 def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, progress=None) -> SceneArtifact:
@@ -60,9 +105,19 @@ def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
                          "poses; use 'auto' or 'colmap'")
     if cfg.dynamic_mask == "dataset" and train.dynamic_mask is None:
         raise StageError(f"scene {scene.source.name}: estimate.dynamic_mask='dataset' but the dataset has none")
+    if cfg.depth == "dataset" and train.depth_m is None:
+        raise StageError(f"scene {scene.source.name}: estimate.depth='dataset' but the dataset has no training "
+                         "depth; use 'auto' or 'planesweep'")
+    sparse = None
     if cfg.poses == "colmap" or (cfg.poses == "auto" and needs_poses):
         known_K = None if train.intrinsics is None else store.get_array(train.intrinsics)
-        result = estimate_poses(np.asarray(rgb), known_K, cfg.colmap, scene.source.name)
+        try:
+            result = estimate_poses(np.asarray(rgb), known_K, cfg.colmap, scene.source.name)
+        except StageError as exc:
+            if not cfg.rotation_fallback or train.depth_m is not None:
+                raise
+            return _rotation_only(scene, cfg, store, np.asarray(rgb), known_K, str(exc), progress)
+        sparse = result.sparse
         updates["cam_from_world"] = store.put_array(result.cam_from_world, "cam_from_world float64 [N, 4, 4], "
                                                     "OpenCV, SfM scene units (arbitrary scale)")
         updates["intrinsics"] = store.put_array(result.intrinsics, "K float64 [N, 3, 3], pixel centres at 0")
@@ -71,22 +126,39 @@ def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
         if known_K is None:
             estimated["intrinsics"] = "colmap"
         metric = False
-        if train.depth_m is not None and scene.metric_scale:
-            # the dataset's metric depth fixes the SfM scale: median ratio over the sparse points
+        if train.depth_m is None:
+            # no metric depth: normalise the arbitrary SfM scale to a median sparse depth of 1 scene unit, so
+            # scale-dependent defaults downstream see a scene of the usual size whatever COLMAP picked
+            unit = result.median_sparse_depth()
+            updates["cam_from_world"] = store.put_array(result.scaled(1.0 / unit), "cam_from_world float64 "
+                                                        "[N, 4, 4], OpenCV, SfM units (median sparse depth 1)")
+            sparse = [(uv, z / unit) for uv, z in sparse]
+        else:
+            # the dataset's depth fixes the SfM scale (metric when it is): median ratio over the sparse points
             scale = result.metric_scale_from(store.get_array(train.depth_m, mmap=True))
             updates["cam_from_world"] = store.put_array(result.scaled(scale), "cam_from_world float64 [N, 4, 4], "
-                                                        "OpenCV, metres (SfM scaled to the dataset's depth)")
-            metric = True
+                                                        "OpenCV, the dataset's depth units (SfM scaled to it)")
+            metric = scene.metric_scale
+            sparse = [(uv, z * scale) for uv, z in sparse]
             estimated["poses"] += f", scaled x{scale:.4g} to the dataset's depth"
-    if train.depth_m is None:
-        raise StageError(f"scene {scene.source.name}: the scene has no training depth and no depth backend "
-                         "is configured (the dataset must ship depth)")
+    depth_ref = train.depth_m
+    if cfg.depth == "planesweep" or (cfg.depth == "auto" and depth_ref is None):
+        if sparse is None:
+            raise StageError(f"scene {scene.source.name}: plane-sweep depth needs the SfM points, and the poses "
+                             "came from the dataset; set estimate.poses='colmap'")
+        pose_ref = updates.get("cam_from_world", train.cam_from_world)
+        k_ref = updates.get("intrinsics", train.intrinsics)
+        depth, confident = multiview_depth(np.asarray(rgb), store.get_array(k_ref), store.get_array(pose_ref),
+                                           sparse, cfg.planesweep, progress)
+        unit = "metres" if metric else "SfM scene units"
+        depth_ref = updates["depth_m"] = store.put_array(depth, f"z-depth float32 [N, H, W], {unit}, plane sweep")
+        estimated["depth"] = f"planesweep ({confident.mean():.0%} confident, rest filled)"
 
     use_dataset_masks = cfg.dynamic_mask in ("auto", "dataset") and train.dynamic_mask is not None
     if cfg.dynamic_mask == "flow" or (cfg.dynamic_mask == "auto" and not use_dataset_masks):
         pose_ref = updates.get("cam_from_world", train.cam_from_world)
         k_ref = updates.get("intrinsics", train.intrinsics)
-        masks = dynamic_masks(np.asarray(rgb), np.asarray(store.get_array(train.depth_m, mmap=True)),
+        masks = dynamic_masks(np.asarray(rgb), np.asarray(store.get_array(depth_ref, mmap=True)),
                               store.get_array(k_ref), store.get_array(pose_ref),
                               make_flow(cfg.flow, cfg.weights_dir), gaps=cfg.mask_gaps, tau_px=cfg.mask_tau_px,
                               tau_rel=cfg.mask_tau_rel, segment_fraction=cfg.mask_segment_fraction,
@@ -97,8 +169,10 @@ def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
     if not updates:
         return scene
     splits = {**scene.splits, "train": _replace(train, **updates)}
-    dynamic = updates.get("dynamic_mask")
-    stats = scene.stats if dynamic is None else scene.stats.model_copy(
-        update={"dynamic_fraction": float(store.get_array(dynamic, mmap=True).mean())})
+    stats = scene.stats
+    if "dynamic_mask" in updates:
+        stats = stats.model_copy(update={"dynamic_fraction": float(store.get_array(updates["dynamic_mask"]).mean())})
+    if "depth_m" in updates:
+        stats = stats.model_copy(update={"depth_valid_fraction": 1.0})
     return scene.model_copy(update={"splits": splits, "estimated": estimated, "metric_scale": metric,
                                     "stats": stats})

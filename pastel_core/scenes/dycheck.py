@@ -156,4 +156,5 @@ def load_dycheck(source: SceneSource, factor: int, splits: tuple[str, ...]) -> L
     return LoadedScene(source=source, factor=factor, fps=scene.fps, world_up=scene.world_up,
                        near_m=scene.near_m, far_m=scene.far_m, splits=loaded,
                        normalized_from_world=scene.normalized_from_world,
-                       missing_depth=layout.depth_path(root, factor, loaded["train"].item_ids[0]))
+                       missing_depth=layout.depth_path(root, factor, loaded["train"].item_ids[0]),
+                       ships_depth=True)

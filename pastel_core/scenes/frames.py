@@ -66,6 +66,7 @@ class LoadedScene:
     normalized_from_world: Sim3 = field(default_factory=lambda: Sim3(scale=1.0))
     metric_scale: bool = True  # False: poses/depth are in arbitrary scene units
     missing_depth: Path | None = None  # the depth file the layout expected, named when depth is required
+    ships_depth: bool = False  # the layout comes with depth (DyCheck, Kubric-4D): missing depth is an error
 
 
 def _stack(store: ArtifactStore, root: str, split: LoadedSplit, reader: FrameReader, shape_tail: tuple, dtype,
@@ -101,7 +102,8 @@ def store_loaded_scene(scene: LoadedScene, store: ArtifactStore, require_depth: 
                                                  f"K float64 [N, 3, 3] at factor {f}, pixel centres at 0")
         refs["rgb"], _ = _stack(store, scene.source.root, split, split.rgb, (*hw(split), 3), np.uint8,
                                 "RGB uint8 [N, H, W, 3] as captured", "image")
-        if name == "train" and require_depth and split.depth_m is None:  # after the images: they fail first
+        # after the images: they fail first
+        if name == "train" and require_depth and scene.ships_depth and split.depth_m is None:
             raise SceneError(scene.missing_depth or scene.source.root,
                              "training depth is missing (set require_depth=False to estimate it)")
         if split.depth_m is not None and name == "train":

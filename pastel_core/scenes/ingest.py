@@ -24,7 +24,9 @@ class IngestConfig(BaseModel):
                                     "evaluates at 2: 360x480 for iPhone scenes; videos use casual.max_side_px).")
     splits: tuple[str, ...] = Field(("train", "val", "beyond"),
                                     description="Splits to ingest; 'train' is required, others when present.")
-    require_depth: bool = Field(True, description="Fail when the training frames have no depth maps.")
+    require_depth: bool = Field(True, description="Fail when a layout that ships depth (DyCheck, Kubric-4D) has "
+                                                  "none for the training frames; false lets the estimate stage "
+                                                  "compute it. Videos, image folders and NSFF never ship it.")
     depth_noise_std: float = Field(0.0, ge=0, le=1, description="Robustness study: relative Gaussian noise on the "
                                                                 "training depth (0.01 = 1%).")
     pose_noise_deg: float = Field(0.0, ge=0, le=90, description="Robustness study: Gaussian noise (std, degrees "

@@ -103,4 +103,5 @@ def load_kubric(source: SceneSource, factor: int, cfg: KubricConfig) -> LoadedSc
                                     lambda v: [t for t in kub.frame_times(root, v) if t % step == 0])
     fps = kub.read_view_meta(root, cfg.input_view).scene.frame_rate
     return LoadedScene(source=source, factor=factor, fps=fps, world_up=KUBRIC_WORLD_UP, near_m=None,
-                       far_m=None, splits=splits, missing_depth=kub.depth_path(root, cfg.input_view, train_times[0]))
+                       far_m=None, splits=splits, ships_depth=True,
+                       missing_depth=kub.depth_path(root, cfg.input_view, train_times[0]))

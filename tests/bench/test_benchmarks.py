@@ -46,3 +46,12 @@ def test_bench_raster_on_a_small_case():
     assert row["torch_seconds"] > 0 and row["evals"] > 0 and row["speedup_vs_dense"] > 0
     assert 0 < row["fraction_of_flop_bound"] < 1 and out["machine"]["sgemm_flop_per_second"] > 1e9
     assert out["targets_met"] == {}  # targets are judged on their own cases only
+
+
+def test_bench_estimate_on_the_tiny_scene(tiny_scene):
+    from bench.estimate import bench_estimate
+
+    out = bench_estimate(tiny_scene)
+    assert out["frames"] == 12 and 0 <= out["masks"]["iou_true_poses"] <= 1
+    # 64x48 is too small for SIFT: the failure is reported, not raised
+    assert "registered" in out["poses"]["error"] and out["meets"]["ate"] is False

@@ -1,0 +1,144 @@
+"""Multi-view depth without a network: a plane sweep over neighbouring frames,
+completed with the structure-from-motion points (shared/notes/estimators.md sec. 3.4).
+
+For reference frame i and sources i +- 3, i +- 6 (those that exist):
+
+1. ``num_planes`` fronto-parallel planes in the reference camera, evenly
+   spaced in inverse depth between ``near`` and ``far`` (from the sparse SfM
+   depths: their 2nd and 98th percentiles, widened by 1.5x);
+2. each source is warped into the reference through the plane's homography
+   ``H = K_s (R + t n^T / d) K_r^-1`` (``cv2.warpPerspective``);
+3. the matching cost is ``1 - ZNCC`` over 7x7 windows (box filters), the
+   mean of the best two sources per pixel (robust to occlusion), blurred with
+   sigma 1;
+4. the depth is the best plane refined by a parabola through its neighbours;
+   pixels whose best ZNCC is below ``min_zncc`` are unconfident;
+5. unconfident pixels are filled from the confident ones and the sparse SfM
+   points by normalised convolution at growing Gaussian scales.
+
+Measured on the ``demo`` scene at 1x (160x120, 48 frames) with pycolmap's
+poses, scale from the sparse points (``pastel bench estimate``): abs-rel on
+static pixels 5.8% with sources +-2, +-4 and ZNCC >= 0.5, 5.1% with ZNCC >= 0.7,
+4.0% with sources +-3, +-6 and ZNCC >= 0.8 (the defaults; 80% of the pixels
+confident). Moving objects are wrong (~35%), as for every multi-view method:
+only a monocular prior fixes those.
+"""
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class PlaneSweepConfig(BaseModel):
+    """Plane-sweep stereo settings."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    source_offsets: tuple[int, ...] = Field((-6, -3, 3, 6), description="Source frames relative to the reference.")
+    num_planes: int = Field(96, ge=8, le=512, description="Depth hypotheses, uniform in inverse depth.")
+    window_px: int = Field(7, ge=3, description="ZNCC window (odd).")
+    min_zncc: float = Field(0.8, ge=-1, le=1, description="Best ZNCC below which a pixel is filled instead.")
+    best_of: int = Field(2, ge=1, description="Average the cost of this many best sources per pixel.")
+
+
+def _grey(rgb: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
+
+
+def _zncc(ref: np.ndarray, src: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
+    box = (window, window)
+    mean_r, mean_s = cv2.blur(ref, box), cv2.blur(src, box)
+    var_r = cv2.blur(ref * ref, box) - mean_r**2
+    var_s = cv2.blur(src * src, box) - mean_s**2
+    cov = cv2.blur(ref * src, box) - mean_r * mean_s
+    zncc = cov / np.sqrt(np.maximum(var_r * var_s, 1e-8))
+    covered = cv2.blur(valid.astype(np.float32), box) > 0.999
+    return np.where(covered & (var_r > 1e-5) & (var_s > 1e-5), zncc, -1.0)
+
+
+def depth_range(sparse_z: list[np.ndarray]) -> tuple[float, float]:
+    z = np.concatenate([s for s in sparse_z if len(s)]) if any(len(s) for s in sparse_z) else np.zeros(0)
+    z = z[z > 0]
+    if len(z) < 10:
+        raise ValueError(f"{len(z)} sparse depths: too few to bound the plane sweep")
+    return float(np.percentile(z, 2) / 1.5), float(np.percentile(z, 98) * 1.5)
+
+
+def plane_sweep(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray, i: int, near: float, far: float,
+                cfg: PlaneSweepConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(depth [H, W], best ZNCC [H, W])`` of frame i from its neighbours."""
+    count, height, width = rgb.shape[:3]
+    sources = [i + o for o in cfg.source_offsets if 0 <= i + o < count]
+    if not sources:
+        sources = [j for j in (i - 1, i + 1) if 0 <= j < count]
+    ref = _grey(rgb[i])
+    inv_depths = np.linspace(1.0 / near, 1.0 / far, cfg.num_planes)
+    K_ref_inv = np.linalg.inv(K[i])
+    world_from_ref = np.linalg.inv(cam_from_world[i])
+    normal = np.array([0.0, 0.0, 1.0])
+    scores = np.full((cfg.num_planes, height, width), -1.0, np.float32)
+    greys = {j: _grey(rgb[j]) for j in sources}
+    ones = np.ones((height, width), np.float32)
+    for p, inv_d in enumerate(inv_depths):
+        per_source = []
+        for j in sources:
+            s_from_r = cam_from_world[j] @ world_from_ref
+            H = K[j] @ (s_from_r[:3, :3] + np.outer(s_from_r[:3, 3], normal) * inv_d) @ K_ref_inv
+            flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+            warped = cv2.warpPerspective(greys[j], H, (width, height), flags=flags)
+            valid = cv2.warpPerspective(ones, H, (width, height), flags=flags) > 0.999
+            per_source.append(_zncc(ref, warped, valid, cfg.window_px))
+        stack = np.sort(np.stack(per_source), axis=0)[::-1]  # best first
+        scores[p] = stack[: cfg.best_of].mean(axis=0)
+    cost = np.stack([cv2.GaussianBlur(1.0 - s, (0, 0), 1.0) for s in scores])
+    best = np.argmin(cost, axis=0)
+    rows, cols = np.indices(best.shape)
+    lo, hi = np.clip(best - 1, 0, cfg.num_planes - 1), np.clip(best + 1, 0, cfg.num_planes - 1)
+    c0, c1, c2 = cost[lo, rows, cols], cost[best, rows, cols], cost[hi, rows, cols]
+    denom = c0 - 2 * c1 + c2
+    offset = np.where((denom > 1e-6) & (lo != best) & (hi != best), 0.5 * (c0 - c2) / np.maximum(denom, 1e-6), 0.0)
+    step = inv_depths[1] - inv_depths[0]
+    inv = inv_depths[best] + np.clip(offset, -0.5, 0.5) * step
+    return (1.0 / inv).astype(np.float32), (1.0 - c1).astype(np.float32)
+
+
+def fill_depth(depth: np.ndarray, weight: np.ndarray, max_sigma: float = 64.0) -> np.ndarray:
+    """Fill pixels of zero ``weight`` by normalised convolution, doubling the Gaussian scale until none is left."""
+    out = np.where(weight > 0, depth, 0.0).astype(np.float32)
+    missing = weight <= 0
+    sigma = 1.0
+    while missing.any() and sigma <= max_sigma:
+        num = cv2.GaussianBlur(out * (~missing), (0, 0), sigma)
+        den = cv2.GaussianBlur((~missing).astype(np.float32), (0, 0), sigma)
+        fill = den > 1e-3
+        out = np.where(missing & fill, num / np.maximum(den, 1e-6), out)
+        missing &= ~fill
+        sigma *= 2
+    if missing.any():
+        out[missing] = np.median(out[~missing]) if (~missing).any() else 1.0
+    return out
+
+
+def multiview_depth(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
+                    sparse: list[tuple[np.ndarray, np.ndarray]], cfg: PlaneSweepConfig,
+                    progress=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(depth [T, H, W] float32 in the poses' units, confident [T, H, W] bool)`` for every frame."""
+    near, far = depth_range([z for _, z in sparse])
+    count, height, width = rgb.shape[:3]
+    depth = np.zeros((count, height, width), np.float32)
+    confident = np.zeros((count, height, width), bool)
+    for i in range(count):
+        swept, score = plane_sweep(rgb, K, cam_from_world, i, near, far, cfg)
+        weight = (score >= cfg.min_zncc).astype(np.float32)
+        sweep = np.where(weight > 0, swept, 0.0)
+        uv, z = sparse[i]
+        if len(z):  # SfM points are exact where they exist: they overwrite the sweep
+            col = np.clip(np.round(uv[:, 0]).astype(int), 0, width - 1)
+            row = np.clip(np.round(uv[:, 1]).astype(int), 0, height - 1)
+            keep = z > 0
+            sweep[row[keep], col[keep]] = z[keep]
+            weight[row[keep], col[keep]] = 1.0
+        depth[i] = fill_depth(sweep, weight)
+        confident[i] = weight > 0
+        if progress is not None:
+            progress(i + 1, count, {})
+    return depth, confident

@@ -52,14 +52,19 @@ def _matches(sift, matcher, grey_a, grey_b) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
-def _flow_matches(rgb_a: np.ndarray, rgb_b: np.ndarray, stride: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """Correspondences from dense DIS flow on a pixel grid, kept where the forward-backward check passes."""
+def _flow_matches(rgb_a: np.ndarray, rgb_b: np.ndarray, stride: int = 6,
+                  min_std: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """Correspondences from dense DIS flow on a pixel grid, kept where the forward-backward check passes
+    and the image has texture (grey-level standard deviation over 9x9 above ``min_std``: flow in a blank
+    region is the smoother's guess, not a measurement)."""
     from pastel_core.estimate.flow import DisFlow
     from pastel_core.estimate.masks import forward_backward_ok
 
     flow = DisFlow()
     forward, backward = flow(rgb_a, rgb_b), flow(rgb_b, rgb_a)
-    ok = forward_backward_ok(forward, backward)
+    grey = cv2.cvtColor(np.ascontiguousarray(rgb_a), cv2.COLOR_RGB2GRAY).astype(np.float32)
+    var = cv2.blur(grey * grey, (9, 9)) - cv2.blur(grey, (9, 9)) ** 2
+    ok = forward_backward_ok(forward, backward) & (var > min_std**2)
     ys, xs = np.mgrid[0:rgb_a.shape[0]:stride, 0:rgb_a.shape[1]:stride]
     keep = ok[ys, xs]
     a = np.stack([xs[keep], ys[keep]], axis=1).astype(np.float64)

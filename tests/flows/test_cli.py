@@ -65,3 +65,17 @@ def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, t
     assert "unknown key 'refine.nope'" in result.stderr and "log: " in result.stderr
     result = _pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--preset", "fast")
     assert result.returncode == 2 and "unknown preset 'fast'" in result.stderr
+
+
+def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
+    """The casual-video path end to end: no poses, intrinsics, depth or masks come with the video."""
+    video = ROOT / "tests" / "data" / "video" / "cockatoo.mp4"
+    result = _pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "w", "--preset", "smoke",
+                     "--set", "ingest.casual.frame_step=20", "--set", "ingest.casual.max_side_px=160",
+                     "--no-progress", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert [s["status"] for s in report["stages"]] == ["completed"] * 10
+    estimated = json.loads((tmp_path / "out" / "stages" / "estimate.json").read_text())["estimated"]
+    assert set(estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"}
+    assert (tmp_path / "out" / "figures" / "trajectory-panorama.png").stat().st_size > 1000

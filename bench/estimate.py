@@ -4,6 +4,8 @@
 * poses: pycolmap SfM with unknown intrinsics; ATE after a similarity
   alignment, as a fraction of the true path length (target < 2%), relative
   rotation error per frame, focal length error;
+* depth: plane sweep with the SfM poses, abs-rel on static pixels after the
+  sparse-point scale (target < 5%);
 * dynamic masks: IoU against the true masks (target > 0.75), with the true
   depth and poses, and with the SfM poses scaled to the true depth (the
   offline chain on a scene that ships depth, like Kubric-4D).
@@ -17,13 +19,14 @@ import numpy as np
 
 from pastel_core.artifacts.models import SceneKind, SceneSource
 from pastel_core.errors import StageError
-from pastel_core.estimate.accuracy import iou, trajectory_error
+from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
+from pastel_core.estimate.depth import PlaneSweepConfig, multiview_depth
 from pastel_core.estimate.flow import DisFlow
 from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
 from pastel_core.scenes.dycheck import load_dycheck
 
-TARGETS = {"ate_fraction_max": 0.02, "mask_iou_min": 0.75}
+TARGETS = {"ate_fraction_max": 0.02, "depth_abs_rel_max": 0.05, "mask_iou_min": 0.75}
 
 
 def bench_estimate(scene: Path | None = None, factor: int = 1) -> dict:
@@ -50,7 +53,6 @@ def bench_estimate(scene: Path | None = None, factor: int = 1) -> dict:
         "scene": source.name, "frames": n, "width": train.width, "height": train.height,
         "masks": {"iou_true_poses": iou(masks_true, truth_mask), "iou_pixel_votes_only": iou(raw, truth_mask),
                   "seconds": mask_seconds, "true_fraction": float(truth_mask.mean())},
-        "depth": "not estimated yet: scenes without depth end in a clear error in the estimate stage",
         "targets": TARGETS,
     }
     start = time.perf_counter()
@@ -64,10 +66,19 @@ def bench_estimate(scene: Path | None = None, factor: int = 1) -> dict:
     err = trajectory_error(sfm.cam_from_world, poses)
     masks_sfm = dynamic_masks(rgb, depth, sfm.intrinsics, sfm.scaled(sfm.metric_scale_from(depth)), DisFlow())
     result["masks"]["iou_sfm_poses"] = iou(masks_sfm, truth_mask)
+    start = time.perf_counter()
+    estimated_depth, confident = multiview_depth(rgb, sfm.intrinsics, sfm.cam_from_world, sfm.sparse,
+                                                 PlaneSweepConfig())
+    scale = sfm.metric_scale_from(depth)  # the estimate is in SfM units: compare after the sparse-point scale
+    result["depth"] = {"abs_rel_static": depth_abs_rel(estimated_depth, depth, ~truth_mask, scale),
+                       "abs_rel_moving": depth_abs_rel(estimated_depth, depth, truth_mask, scale),
+                       "confident_fraction": float(confident.mean()),
+                       "seconds_per_frame": (time.perf_counter() - start) / n}
     result["poses"] = {"registered": sfm.num_registered, "points": sfm.num_points,
                        "reprojection_px": sfm.reprojection_px, "ate_m": err.ate_rms, "path_m": err.path_length,
                        "ate_fraction": err.ate_fraction, "relative_rotation_deg": err.rotation_deg,
                        "focal_error": float(sfm.intrinsics[0, 0, 0] / K[0, 0, 0] - 1), "seconds": sfm_seconds}
     result["meets"] = {"ate": err.ate_fraction < TARGETS["ate_fraction_max"],
+                       "depth": result["depth"]["abs_rel_static"] < TARGETS["depth_abs_rel_max"],
                        "mask_iou": result["masks"]["iou_true_poses"] > TARGETS["mask_iou_min"]}
     return result

@@ -13,9 +13,9 @@ from typing import Any, TypeVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from pastel_core.errors import ArtifactError, SceneError
+from pastel_core.errors import SceneError
 from pastel_core.fileio import dycheck_layout as layout
-from pastel_core.fileio.images import read_png
+from pastel_core.fileio.images import read_scene_mask, read_scene_rgb
 from pastel_core.fileio.resample import resize_depth
 
 _M = TypeVar("_M", bound=BaseModel)
@@ -118,15 +118,7 @@ def read_split(root: Path, split: str) -> DycheckSplit:
 
 def read_rgb(root: Path, factor: int, item: str, expected_wh: tuple[int, int]) -> np.ndarray:
     """``rgb/<factor>x/<id>.png`` as uint8 ``[H, W, 3]`` (alpha dropped)."""
-    path = layout.rgb_path(root, factor, item)
-    try:
-        image = read_png(path)
-    except ArtifactError as exc:
-        raise SceneError(path, exc.problem) from None
-    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[-1] not in (3, 4):
-        raise SceneError(path, f"image {image.shape} {image.dtype} but expected uint8 RGB or RGBA")
-    _check_size(path, image.shape[:2], expected_wh)
-    return image[..., :3]
+    return read_scene_rgb(layout.rgb_path(root, factor, item), expected_wh)
 
 
 def read_depth(root: Path, factor: int, item: str, expected_wh: tuple[int, int]) -> np.ndarray:
@@ -156,16 +148,8 @@ def read_depth(root: Path, factor: int, item: str, expected_wh: tuple[int, int])
 
 
 def read_mask(path: Path, expected_wh: tuple[int, int]) -> np.ndarray:
-    """A 0/255 PNG mask as bool ``[H, W]`` (first channel, as DyCheck reads
-    ``covisible`` with ``[..., :1]``)."""
-    try:
-        image = read_png(path)
-    except ArtifactError as exc:
-        raise SceneError(path, exc.problem) from None
-    if image.ndim == 3:
-        image = image[..., 0]
-    _check_size(path, image.shape, expected_wh)
-    return image > 0
+    """A 0/255 PNG mask as bool ``[H, W]``."""
+    return read_scene_mask(path, expected_wh)
 
 
 def _check_size(path: Path, hw: tuple[int, ...], expected_wh: tuple[int, int]) -> None:

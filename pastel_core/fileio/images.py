@@ -113,6 +113,19 @@ def read_exr(path: Path, channel_names: tuple[str, ...] | None = None) -> np.nda
     return pixels[..., [names.index(c) for c in channel_names]]
 
 
+def _scene_image(path: Path, expected_wh: tuple[int, int] | None) -> np.ndarray:
+    from pastel_core.errors import SceneError
+
+    try:
+        image = read_png(path)
+    except ArtifactError as exc:
+        raise SceneError(path, exc.problem) from None
+    if expected_wh is not None and (image.shape[1], image.shape[0]) != tuple(expected_wh):
+        raise SceneError(path, f"size {image.shape[1]}x{image.shape[0]} (WxH) but expected "
+                               f"{expected_wh[0]}x{expected_wh[1]}")
+    return image
+
+
 def read_scene_rgb(path: Path, expected_wh: tuple[int, int] | None = None) -> np.ndarray:
     """A dataset's colour frame (PNG or JPEG, 8-bit RGB or RGBA) as uint8 RGB ``[H, W, 3]``.
 
@@ -122,24 +135,18 @@ def read_scene_rgb(path: Path, expected_wh: tuple[int, int] | None = None) -> np
     """
     from pastel_core.errors import SceneError
 
-    try:
-        image = read_png(path)
-    except ArtifactError as exc:
-        raise SceneError(path, exc.problem) from None
+    image = _scene_image(path, expected_wh)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[-1] not in (3, 4):
         raise SceneError(path, f"image {image.shape} {image.dtype} but expected 8-bit RGB or RGBA")
-    if expected_wh is not None and (image.shape[1], image.shape[0]) != tuple(expected_wh):
-        raise SceneError(path, f"size {image.shape[1]}x{image.shape[0]} (WxH) but expected "
-                               f"{expected_wh[0]}x{expected_wh[1]}")
     return np.ascontiguousarray(image[..., :3])
 
 
-def read_scene_mask(path: Path) -> np.ndarray:
-    """A dataset's 0/255 mask image as bool ``[H, W]`` (first channel > 0)."""
-    from pastel_core.errors import SceneError
+def read_scene_channel(path: Path, expected_wh: tuple[int, int] | None = None) -> np.ndarray:
+    """A dataset's label or mask image: its first channel ``[H, W]`` as stored."""
+    image = _scene_image(path, expected_wh)
+    return np.ascontiguousarray(image[..., 0] if image.ndim == 3 else image)
 
-    try:
-        image = read_png(path)
-    except ArtifactError as exc:
-        raise SceneError(path, exc.problem) from None
-    return (image[..., 0] if image.ndim == 3 else image) > 0
+
+def read_scene_mask(path: Path, expected_wh: tuple[int, int] | None = None) -> np.ndarray:
+    """A dataset's 0/255 mask image as bool ``[H, W]`` (first channel > 0, as DyCheck reads ``covisible``)."""
+    return read_scene_channel(path, expected_wh) > 0

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pastel_core.errors import ArtifactError, SceneError
 from pastel_core.fileio.atomic import atomic_write_bytes
 from pastel_core.fileio.dycheck import read_model
-from pastel_core.fileio.images import read_png, read_scene_rgb
+from pastel_core.fileio.images import read_scene_channel, read_scene_rgb
 
 _VIEW_JSON = re.compile(r"^(scn\d+)_p0_v(\d+)\.json$")
 
@@ -127,11 +127,5 @@ def write_ball_depth(path: Path, distance_m: np.ndarray) -> None:
 
 
 def read_segmentation(path: Path, wh: tuple[int, int]) -> np.ndarray:
-    try:
-        image = read_png(path)
-    except ArtifactError as exc:
-        raise SceneError(path, exc.problem) from None
-    if image.ndim == 3:
-        image = image[..., 0]
-    _check(path, image, wh)
-    return image
+    """Instance ids ``[H, W]`` (0 = background)."""
+    return read_scene_channel(path, wh)

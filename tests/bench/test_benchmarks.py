@@ -53,5 +53,5 @@ def test_bench_estimate_on_the_tiny_scene(tiny_scene):
 
     out = bench_estimate(tiny_scene)
     assert out["frames"] == 12 and 0 <= out["masks"]["iou_true_poses"] <= 1
-    # 64x48 is too small for SIFT: the failure is reported, not raised
-    assert "registered" in out["poses"]["error"] and out["meets"]["ate"] is False
+    assert out["poses"]["registered"] >= 8 and out["poses"]["ate_fraction"] >= 0  # 64x48 upsampled x8 for SIFT
+    assert out["depth"]["abs_rel_static"] >= 0 and set(out["meets"]) == {"ate", "depth", "mask_iou"}

@@ -20,6 +20,7 @@ from pastel_core.artifacts.models import SceneArtifact, SplitArtifact
 from pastel_core.errors import StageError
 from pastel_core.estimate.depth import PlaneSweepConfig, multiview_depth
 from pastel_core.estimate.flow import make_flow
+from pastel_core.estimate.learned_depth import LearnedDepth, align_video, metric_scale
 from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
 from pastel_core.estimate.rotation import rotation_only_poses
@@ -36,9 +37,12 @@ class EstimateConfig(BaseModel):
         "auto", description="Camera poses: the dataset's (auto, when it has them) or pycolmap SfM.")
     dynamic_mask: Literal["auto", "dataset", "flow", "none"] = Field(
         "auto", description="Dynamic masks: the dataset's (auto, when present), flow vs camera motion, or none.")
-    depth: Literal["auto", "dataset", "planesweep"] = Field(
-        "auto", description="Training depth: the dataset's (auto, when present) or a plane sweep over "
-                            "neighbouring frames filled with the SfM points.")
+    depth: Literal["auto", "dataset", "planesweep", "learned"] = Field(
+        "auto", description="Training depth: the dataset's (auto, when present), a plane sweep over "
+                            "neighbouring frames filled with the SfM points, or a learned monocular model "
+                            "(depth_model_dir) aligned to the SfM points.")
+    depth_model_dir: Path | None = Field(None, description="Local transformers depth model (save_pretrained "
+                                                           "folder: config.json, model.safetensors).")
     flow: Literal["dis", "raft"] = Field("dis", description="Optical flow backend of the dynamic masks.")
     weights_dir: Path | None = Field(None, description="Folder of local model weights for learned backends "
                                                        "(RAFT: raft_large_C_T_SKHT_V2-ff5fadd5.pth).")
@@ -114,8 +118,8 @@ def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
         try:
             result = estimate_poses(np.asarray(rgb), known_K, cfg.colmap, scene.source.name)
         except StageError as exc:
-            if not cfg.rotation_fallback or train.depth_m is not None:
-                raise
+            if not cfg.rotation_fallback or train.depth_m is not None or cfg.depth == "learned":
+                raise  # the fallback's constant depth would silently replace what was asked for
             return _rotation_only(scene, cfg, store, np.asarray(rgb), known_K, str(exc), progress)
         sparse = result.sparse
         updates["cam_from_world"] = store.put_array(result.cam_from_world, "cam_from_world float64 [N, 4, 4], "
@@ -142,7 +146,28 @@ def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
             sparse = [(uv, z * scale) for uv, z in sparse]
             estimated["poses"] += f", scaled x{scale:.4g} to the dataset's depth"
     depth_ref = train.depth_m
-    if cfg.depth == "planesweep" or (cfg.depth == "auto" and depth_ref is None):
+    if cfg.depth == "learned":
+        if sparse is None:
+            raise StageError(f"scene {scene.source.name}: learned depth is aligned to the SfM points, and the poses "
+                             "came from the dataset; set estimate.poses='colmap'")
+        model = LearnedDepth(cfg.depth_model_dir)
+        predictions = [model(np.asarray(rgb[i])) for i in range(len(rgb))]
+        if model.kind == "metric":
+            factor = float(np.median([metric_scale(p, uv, z) for p, (uv, z) in zip(predictions, sparse, strict=True)
+                                      if (z > 0).any()]))
+            pose_ref = updates.get("cam_from_world", train.cam_from_world)
+            poses = store.get_array(pose_ref).copy()
+            poses[:, :3, 3] *= factor
+            updates["cam_from_world"] = store.put_array(poses, "cam_from_world float64 [N, 4, 4], OpenCV, metres "
+                                                               "(SfM scaled to the learned metric depth)")
+            depth, metric = np.stack(predictions), True
+        else:
+            depth = align_video(predictions, sparse)
+        unit = "metres" if metric else "SfM scene units"
+        depth_ref = updates["depth_m"] = store.put_array(depth.astype(np.float32),
+                                                         f"z-depth float32 [N, H, W], {unit}, learned")
+        estimated["depth"] = f"learned ({Path(cfg.depth_model_dir).name}, {model.kind}, aligned to SfM)"
+    elif cfg.depth == "planesweep" or (cfg.depth == "auto" and depth_ref is None):
         if sparse is None:
             raise StageError(f"scene {scene.source.name}: plane-sweep depth needs the SfM points, and the poses "
                              "came from the dataset; set estimate.poses='colmap'")

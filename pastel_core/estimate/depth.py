@@ -119,10 +119,20 @@ def fill_depth(depth: np.ndarray, weight: np.ndarray, max_sigma: float = 64.0) -
 
 
 def multiview_depth(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
-                    sparse: list[tuple[np.ndarray, np.ndarray]], cfg: PlaneSweepConfig,
-                    progress=None) -> tuple[np.ndarray, np.ndarray]:
-    """``(depth [T, H, W] float32 in the poses' units, confident [T, H, W] bool)`` for every frame."""
-    near, far = depth_range([z for _, z in sparse])
+                    sparse: list[tuple[np.ndarray, np.ndarray]] | None, cfg: PlaneSweepConfig,
+                    progress=None, near_far: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(depth [T, H, W] float32 in the poses' units, confident [T, H, W] bool)`` for every frame.
+
+    The sweep's range comes from the sparse SfM depths, or from ``near_far`` (a dataset's bounds, as
+    LLFF's ``poses_bounds.npy`` has) when there are no sparse points (``sparse=None``).
+    """
+    if sparse is None:
+        if near_far is None:
+            raise ValueError("the plane sweep needs sparse points or a near/far range")
+        sparse = [(np.zeros((0, 2)), np.zeros(0))] * len(rgb)
+        near, far = near_far
+    else:
+        near, far = depth_range([z for _, z in sparse])
     count, height, width = rgb.shape[:3]
     depth = np.zeros((count, height, width), np.float32)
     confident = np.zeros((count, height, width), bool)

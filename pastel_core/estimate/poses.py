@@ -113,8 +113,10 @@ def _fill_unregistered(poses: np.ndarray, registered: np.ndarray) -> np.ndarray:
     return out
 
 
-def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str = "scene") -> PoseResult:
-    """SfM over frames ``rgb [N, H, W, 3]`` (uint8); ``known_K [N, 3, 3]`` fixes the intrinsics."""
+def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str = "scene",
+                   moving: np.ndarray | None = None) -> PoseResult:
+    """SfM over frames ``rgb [N, H, W, 3]`` (uint8); ``known_K [N, 3, 3]`` fixes the intrinsics; ``moving
+    [N, H, W]`` (True = moving object) keeps SIFT features off the dynamic regions (COLMAP image masks)."""
     import pycolmap
 
     start = time.perf_counter()
@@ -123,11 +125,14 @@ def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfi
     if up > 1:
         size = (width * up, height * up)
         rgb = np.stack([cv2.resize(np.asarray(frame), size, interpolation=cv2.INTER_CUBIC) for frame in rgb])
+        if moving is not None:
+            moving = np.stack([cv2.resize(np.asarray(m, np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+                               for m in moving])
         known_K = None if known_K is None else scale_intrinsics(torch.from_numpy(known_K), 1.0 / up).numpy()
     quiet = pycolmap.logging.minloglevel
     pycolmap.logging.minloglevel = max(quiet, 1)  # glog INFO is thousands of lines; warnings still show
     try:
-        rec = _reconstruct(pycolmap, rgb, known_K, cfg, name)
+        rec = _reconstruct(pycolmap, rgb, known_K, cfg, name, moving)
     finally:
         pycolmap.logging.minloglevel = quiet
     result = _result(rec, count, known_K, cfg, name, time.perf_counter() - start)
@@ -138,7 +143,8 @@ def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfi
         sparse=[((uv + 0.5) / up - 0.5, z) for uv, z in result.sparse])
 
 
-def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str):
+def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str,
+                 moving: np.ndarray | None):
     count = len(rgb)
     with tempfile.TemporaryDirectory(prefix="pastel-colmap-") as tmp:
         tmp = Path(tmp)
@@ -149,6 +155,10 @@ def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: Col
         database = tmp / "database.db"
         pycolmap.set_random_seed(cfg.seed)
         reader = pycolmap.ImageReaderOptions()
+        if moving is not None:  # COLMAP ignores features where the mask image is 0 (black)
+            for i, file in enumerate(names):
+                write_png(tmp / "masks" / f"{file}.png", np.where(moving[i], 0, 255).astype(np.uint8))
+            reader.mask_path = str(tmp / "masks")
         if known_K is not None:
             K = known_K[0]  # one camera: COLMAP's principal point is corner-origin
             reader.camera_model = "PINHOLE"

@@ -116,7 +116,8 @@ def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
     if cfg.poses == "colmap" or (cfg.poses == "auto" and needs_poses):
         known_K = None if train.intrinsics is None else store.get_array(train.intrinsics)
         try:
-            result = estimate_poses(np.asarray(rgb), known_K, cfg.colmap, scene.source.name)
+            moving = None if train.dynamic_mask is None else np.asarray(store.get_array(train.dynamic_mask, mmap=True))
+            result = estimate_poses(np.asarray(rgb), known_K, cfg.colmap, scene.source.name, moving)
         except StageError as exc:
             if not cfg.rotation_fallback or train.depth_m is not None or cfg.depth == "learned":
                 raise  # the fallback's constant depth would silently replace what was asked for
@@ -168,13 +169,14 @@ def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
                                                          f"z-depth float32 [N, H, W], {unit}, learned")
         estimated["depth"] = f"learned ({Path(cfg.depth_model_dir).name}, {model.kind}, aligned to SfM)"
     elif cfg.depth == "planesweep" or (cfg.depth == "auto" and depth_ref is None):
-        if sparse is None:
-            raise StageError(f"scene {scene.source.name}: plane-sweep depth needs the SfM points, and the poses "
-                             "came from the dataset; set estimate.poses='colmap'")
+        near_far = (scene.near_m, scene.far_m) if scene.near_m and scene.far_m else None
+        if sparse is None and near_far is None:
+            raise StageError(f"scene {scene.source.name}: plane-sweep depth needs the SfM points or the "
+                             "dataset's near/far bounds, and it has neither; set estimate.poses='colmap'")
         pose_ref = updates.get("cam_from_world", train.cam_from_world)
         k_ref = updates.get("intrinsics", train.intrinsics)
         depth, confident = multiview_depth(np.asarray(rgb), store.get_array(k_ref), store.get_array(pose_ref),
-                                           sparse, cfg.planesweep, progress)
+                                           sparse, cfg.planesweep, progress, near_far=near_far)
         unit = "metres" if metric else "SfM scene units"
         depth_ref = updates["depth_m"] = store.put_array(depth, f"z-depth float32 [N, H, W], {unit}, plane sweep")
         estimated["depth"] = f"planesweep ({confident.mean():.0%} confident, rest filled)"

@@ -57,3 +57,17 @@ def test_colmap_on_a_textureless_clip_is_a_clear_error():
     flat = np.full((6, 96, 128, 3), 128, np.uint8)
     with pytest.raises(StageError, match="registered no frame of 6"):
         estimate_poses(flat, None, ColmapConfig(), "grey")
+
+
+def test_dynamic_masks_keep_features_off_moving_objects(demo_train):
+    import cv2
+
+    d = demo_train
+    result = estimate_poses(d["rgb"][:16], None, ColmapConfig(), moving=d["mask"][:16])
+    assert result.num_registered == 16
+    inside = 0
+    for (uv, _), mask in zip(result.sparse, d["mask"][:16], strict=True):
+        core = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)  # away from the edge
+        col, row = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        inside += int(core[row, col].sum())
+    assert inside == 0

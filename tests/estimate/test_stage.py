@@ -1,11 +1,13 @@
 """The estimate stage completes what a scene lacks, and only that."""
 
+import numpy as np
 import pytest
 
 from pastel_core.errors import StageError
-from pastel_core.estimate.accuracy import trajectory_error
+from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
 from pastel_core.estimate.stage import EstimateConfig, estimate_scene
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.scenes.casual import CasualConfig
 from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
 from pastel_core.synth import export
@@ -43,13 +45,26 @@ def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_pa
     assert err.ate_fraction < 0.03 and err.scale == pytest.approx(1.0, abs=0.12)
 
 
-def test_a_video_without_depth_is_a_clear_error(demo_train, tmp_path):
+def test_a_video_gets_poses_depth_and_masks(demo_train, tmp_path):
     images = export.export_images(demo_train["root"], tmp_path / "frames")
-    scene, store = _ingest(images, tmp_path)
+    store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
+    scene = ingest_scene(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
     with pytest.raises(StageError, match="poses='dataset' but the dataset has no camera poses"):
         estimate_scene(scene, EstimateConfig(poses="dataset"), store)
-    with pytest.raises(StageError, match="no training depth"):
-        estimate_scene(scene, EstimateConfig(), store)
+    out = estimate_scene(scene, EstimateConfig(), store)
+    assert set(out.estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"} and not out.metric_scale
+    assert out.estimated["poses"].startswith("colmap (16/16 registered")
+    train = out.splits["train"]
+    poses = store.get_array(train.cam_from_world)
+    err = trajectory_error(poses, demo_train["cam_from_world"][:16])
+    assert err.ate_fraction < 0.02, err
+    depth, truth = store.get_array(train.depth_m), demo_train["depth"][:16]
+    static = ~demo_train["mask"][:16]
+    ok = static & (truth > 0)
+    scale = float(np.median(truth[ok] / depth[ok]))  # median scaling: the estimate's unit is arbitrary
+    assert depth_abs_rel(depth, truth, static, scale=scale) < 0.15  # 10% on these 16 frames, 4.0% on all 48
+    masks = store.get_array(train.dynamic_mask)
+    assert iou(masks, demo_train["mask"][:16]) > 0.3  # from estimated depth and poses: lower than with truth
 
 
 def test_dataset_masks_required_but_absent(demo_train, tmp_path):

@@ -106,3 +106,20 @@ def test_worker_processes_share_one_server(dataset_root, tmp_path):
     assert "Starting temporary server" not in result.stderr  # no worker started its own
     (log,) = (tmp_path / "work" / "logs").glob("dataset-*.log")
     assert log.read_text().count("Starting temporary server") == 1  # the CLI's shared one
+
+
+def test_a_dataset_of_mixed_layouts(tiny_scene, tmp_path):
+    """Kubric-4D and NSFF in one dataset root, each through its loader and the estimate stage (videos: the
+    cockatoo test of test_cli.py)."""
+    from pastel_core.synth import export
+
+    root = tmp_path / "mixed"
+    export.export_kubric(tiny_scene, root / "scn00001")
+    export.export_nsff(tiny_scene, root / "nsff")
+    result = _pastel("dataset", root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset", "smoke",
+                     "--set", "ingest.factor=1", "--no-progress")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    status = {s["scene"]: (s["status"], s.get("error")) for s in summary["scenes"]}
+    assert status["scn00001"][0] == "completed" and status["nsff"][0] == "completed", (status, result.stderr[-2000:])
+    assert summary["scenes"][[s["scene"] for s in summary["scenes"]].index("scn00001")]["metrics"]["psnr"] > 10
+    assert result.returncode == 0

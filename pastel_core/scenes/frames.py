@@ -70,7 +70,7 @@ class LoadedScene:
 
 
 def _stack(store: ArtifactStore, root: str, split: LoadedSplit, reader: FrameReader, shape_tail: tuple, dtype,
-           meaning: str, what: str):
+           meaning: str, what: str, positive_fraction: bool = True):
     shape = (split_len := len(split.item_ids), *shape_tail)
     with store.array_writer(shape, dtype, meaning) as (out, ref):
         for i in range(split_len):
@@ -79,7 +79,8 @@ def _stack(store: ArtifactStore, root: str, split: LoadedSplit, reader: FrameRea
                 raise SceneError(f"{root} ({split.name} frame {split.item_ids[i]})",
                                  f"{what} {frame.shape} but the split expects {shape_tail}")
             out[i] = frame
-        stat = float((out > 0).mean()) if out.size else 0.0
+        # fraction of positive values (valid depth, moving pixels); not for images, where it is unused
+        stat = float((out > 0).mean()) if positive_fraction and out.size else None
     return ref[0], stat
 
 
@@ -101,7 +102,8 @@ def store_loaded_scene(scene: LoadedScene, store: ArtifactStore, require_depth: 
             refs["intrinsics"] = store.put_array(np.ascontiguousarray(split.intrinsics, np.float64),
                                                  f"K float64 [N, 3, 3] at factor {f}, pixel centres at 0")
         refs["rgb"], _ = _stack(store, scene.source.root, split, split.rgb, (*hw(split), 3), np.uint8,
-                                "RGB uint8 [N, H, W, 3] as captured", "image")
+                                "RGB uint8 [N, H, W, 3] as captured", "image",
+                                positive_fraction=False)
         # after the images: they fail first
         if name == "train" and require_depth and scene.ships_depth and split.depth_m is None:
             raise SceneError(scene.missing_depth or scene.source.root,

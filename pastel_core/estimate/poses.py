@@ -14,6 +14,11 @@ on the ``demo`` scene at 160x120 this takes the ATE from 1.9% to 0.3% of the
 path and the per-frame rotation error from 0.14 to 0.04 degrees (x3), at 6x
 the time (7 s -> 46 s for 48 frames).
 
+One thread by default, because only then is a run reproducible: with two
+threads the seed does not fix the result, and on the 16-frame ``demo`` clip
+four runs gave an ATE of 0.3 to 1.5% of the path and a plane-sweep depth
+abs-rel of 6 to 16%, where one thread gives 1.5% and 17% every time.
+
 Frames SfM leaves unregistered between registered ones get poses
 interpolated (SLERP and linear) from their registered neighbours; fewer than
 ``min_registered_fraction`` registered frames, or none at all (a camera that
@@ -50,8 +55,9 @@ class ColmapConfig(BaseModel):
     overlap: int = Field(8, ge=1, description="Sequential matching: neighbours matched per frame.")
     max_features: int = Field(4096, ge=256, description="SIFT features per frame.")
     min_registered_fraction: float = Field(0.6, gt=0, le=1, description="Fail when fewer frames register.")
-    seed: int = Field(0, description="pycolmap's random seed (runs are deterministic with it).")
-    num_threads: int = Field(2, ge=1, description="CPU threads for extraction, matching and mapping.")
+    seed: int = Field(0, description="pycolmap's random seed (with one thread, runs are deterministic).")
+    num_threads: int = Field(1, ge=1, description="CPU threads for extraction, matching and mapping (more are "
+                                                  "faster, but then runs differ from one another).")
     init_min_tri_angle_deg: float = Field(16.0, gt=0, description="Smallest triangulation angle of the initial "
                                                                   "pair (COLMAP's 16; lower for slow videos).")
     init_min_inliers: int = Field(100, ge=15, description="Inlier matches the initial pair needs (COLMAP's 100).")

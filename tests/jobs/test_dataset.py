@@ -15,7 +15,7 @@ def test_discover(tmp_path, tiny_scene):
     assert [p.name for p in discover_scenes(tmp_path)] == ["a", "b"]
     with pytest.raises(SceneError, match="dataset root does not exist"):
         discover_scenes(tmp_path / "nope")
-    with pytest.raises(SceneError, match="no scene folders"):
+    with pytest.raises(SceneError, match="no scenes in the dataset root"):
         discover_scenes(tmp_path / "a")
     scenes = discover_scenes(tmp_path)
     assert [p.name for p in select_scenes(scenes, ("b",), tmp_path)] == ["b"]

@@ -57,8 +57,14 @@ def _add_job(p: argparse.ArgumentParser) -> None:
     p.add_argument("--heavy-limit", default=None,
                    help="name of a Prefect global concurrency limit shared with other jobs (default: a private one)")
     p.add_argument("--only", nargs="+", default=[], metavar="SCENE", help="run only these scene names")
+    p.add_argument("--runner", default=None, choices=["thread", "process", "dask", "ray"],
+                   help="where scenes run (default: threads, or processes with --workers); dask and ray need the "
+                        "extras of the same name")
     p.add_argument("--workers", type=int, default=0,
-                   help="run scenes in N worker processes that share one local Prefect server (default: threads)")
+                   help="worker processes of the process pool or of a local Dask / Ray cluster; they share one "
+                        "local Prefect server (default: threads)")
+    p.add_argument("--dask-address", default=None, help="an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster: auto or ray://head:10001")
 
 
 def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:

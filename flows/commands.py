@@ -44,7 +44,9 @@ def _job(args: argparse.Namespace):
     from pastel_core.jobs.dataset import DatasetJobConfig
 
     return DatasetJobConfig(scenes_at_once=args.scenes_at_once, heavy_at_once=args.heavy_at_once,
-                            heavy_limit=args.heavy_limit, only=tuple(args.only), workers=args.workers)
+                            heavy_limit=args.heavy_limit, only=tuple(args.only), workers=args.workers,
+                            runner=args.runner or ("process" if args.workers else "thread"),
+                            dask_address=args.dask_address, ray_address=args.ray_address)
 
 
 def _progress(args: argparse.Namespace):
@@ -87,7 +89,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _workers_server(args: argparse.Namespace):
-    return shared_server() if getattr(args, "workers", 0) else contextlib.nullcontext()
+    """One local Prefect server for worker processes (every runner but threads)."""
+    other_processes = getattr(args, "workers", 0) or getattr(args, "runner", None) not in (None, "thread")
+    return shared_server() if other_processes else contextlib.nullcontext()
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:

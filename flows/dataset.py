@@ -19,10 +19,10 @@ from prefect.client.orchestration import get_client
 from prefect.exceptions import ObjectNotFound
 from prefect.futures import wait
 from prefect.runtime import flow_run
-from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
 
 from flows.reconstruct import reconstruct_scene
 from flows.runner import one_line
+from flows.task_runners import task_runner
 from pastel_core.artifacts.jobs import DatasetSummary, SceneOutcome
 from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.atomic import atomic_write_text
@@ -98,10 +98,9 @@ def reconstruct_dataset(
     logger = get_run_logger()
     started, started_at = time.time(), dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     scenes = select_scenes(discover_scenes(root), job.only, Path(root))
-    logger.info("dataset %s: %d scenes, %d at once", root, len(scenes), job.scenes_at_once)
-    runner_cls = ProcessPoolTaskRunner if job.workers else ThreadPoolTaskRunner
-    at_once = min(job.workers, job.scenes_at_once) if job.workers else job.scenes_at_once
-    with _HeavyLimit(job) as limit, runner_cls(max_workers=at_once) as runner:
+    logger.info("dataset %s: %d scenes, %d at once on the %s runner", root, len(scenes), job.scenes_at_once,
+                job.runner)
+    with _HeavyLimit(job) as limit, task_runner(job) as runner:
         futures = [runner.submit(scene_job, {"scene": s, "out": Path(out) / s.name, "store": store,
                                              "params": params, "heavy_limit": limit}) for s in scenes]
         wait(futures)

@@ -43,7 +43,8 @@ def test_unknown_entry_is_an_error(monkeypatch):
 
 STAGE_MODULES = {"ingest": "pastel_core.scenes.ingest", "panorama": "pastel_core.panorama.stage",
                  "trajectory": "pastel_core.trajectory.stage", "expand": "pastel_core.expand.stage",
-                 "prior": "pastel_core.prior.stage", "estimate": "pastel_core.estimate.stage", "fit": "pastel_core.gaussians.stage",
+                 "prior": "pastel_core.prior.stage", "estimate": "pastel_core.estimate.stage",
+                 "fit": "pastel_core.gaussians.stage",
                  "refine": "pastel_core.gaussians.refine", "render": "pastel_core.gaussians.outputs",
                  "evaluate": "pastel_core.evaluate.stage"}
 

@@ -2,6 +2,7 @@
 
 import math
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -123,9 +124,21 @@ class DatasetJobConfig(BaseModel):
                                                 "(e.g. gpu:node1); created with heavy_at_once slots when missing. "
                                                 "None: a private limit for this job.")
     only: tuple[str, ...] = Field((), description="Run only these scene names (empty: every scene of the root).")
-    workers: int = Field(0, ge=0, le=64, description="Run scenes in this many worker processes (0: threads of the "
-                                                     "flow's process). Workers need a Prefect server they share: "
-                                                     "the CLI starts one.")
+    runner: Literal["thread", "process", "dask", "ray"] = Field(
+        "thread", description="Where scenes run: threads of the flow's process, a local process pool, a Dask "
+                              "cluster (prefect-dask) or a Ray cluster (prefect-ray). Every runner but thread needs "
+                              "a Prefect server its workers share: the CLI starts one, a deployment has one.")
+    workers: int = Field(0, ge=0, le=64, description="Worker processes of the process pool or of a local Dask / Ray "
+                                                     "cluster (0: scenes_at_once); with --workers N alone the CLI "
+                                                     "picks the process runner.")
+    dask_address: str | None = Field(None, description="An existing Dask scheduler (tcp://host:8786); None: a local "
+                                                       "cluster of `workers` processes on loopback.")
+    ray_address: str | None = Field(None, description="An existing Ray cluster ('auto' or ray://head:10001); None: "
+                                                      "a local Ray of `workers` CPUs.")
+
+    @property
+    def worker_count(self) -> int:
+        return self.workers or self.scenes_at_once
 
 
 def select_scenes(scenes: list[Path], only: tuple[str, ...], root: Path) -> list[Path]:

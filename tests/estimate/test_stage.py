@@ -62,7 +62,7 @@ def test_a_video_gets_poses_depth_and_masks(demo_train, tmp_path):
     static = ~demo_train["mask"][:16]
     ok = static & (truth > 0)
     scale = float(np.median(truth[ok] / depth[ok]))  # median scaling: the estimate's unit is arbitrary
-    assert depth_abs_rel(depth, truth, static, scale=scale) < 0.2  # 17% on these 16 frames with one SfM thread (the default)
+    assert depth_abs_rel(depth, truth, static, scale=scale) < 0.2  # 17% on these 16 frames (one SfM thread)
     masks = store.get_array(train.dynamic_mask)
     # From estimated depth and poses the masks are poor on a clip this short (IoU 0.005: the self-calibrated
     # focal is 15% off over 16 frames, and the rigid-flow error drowns the residual test; docs/inputs.md);

@@ -108,6 +108,25 @@ def test_worker_processes_share_one_server(dataset_root, tmp_path):
     assert log.read_text().count("Starting temporary server") == 1  # the CLI's shared one
 
 
+@pytest.mark.parametrize("runner", ["dask", "ray"])
+def test_cluster_workers_share_one_server(runner, dataset_root, tmp_path):
+    """A two-worker local Dask (or Ray, when prefect-ray is installed) cluster runs the scenes; its workers use
+    the CLI's one local server, and a failing scene still leaves the other to finish."""
+    pytest.importorskip(f"prefect_{runner}", reason=f"prefect-{runner} is not installed (pastel[{runner}])")
+    result = _pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
+                     "smoke", "--runner", runner, "--workers", "2", "--only", "a-tiny0", "c-broken",
+                     env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})
+    assert result.returncode == 1, result.stderr[-3000:]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),
+                                                                       ("c-broken", "failed")]
+    assert summary["scenes"][0]["metrics"]["psnr"] > 15
+    assert "Starting temporary server" not in result.stderr
+    (log,) = (tmp_path / "work" / "logs").glob("dataset-*.log")
+    text = log.read_text()
+    assert text.count("Starting temporary server") == 1 and f"on the {runner} runner" in text
+
+
 def test_a_dataset_of_mixed_layouts(tiny_scene, tmp_path):
     """Kubric-4D and NSFF in one dataset root, each through its loader and the estimate stage (videos: the
     cockatoo test of test_cli.py)."""

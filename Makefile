@@ -8,9 +8,9 @@ STAMP  := $(VENV)/.pastel-installed
 
 # torch first, exactly pinned: it resolves to the local CPU wheel; an open range
 # would pull a multi-GB CUDA build (shared/notes/dependencies.md sec. 3).
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml requirements/torch.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -r requirements/torch.txt
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 

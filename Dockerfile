@@ -36,7 +36,7 @@ COPY tasks ./tasks
 COPY flows ./flows
 COPY bench ./bench
 COPY deploy ./deploy
-RUN pip install --no-cache-dir '.[dask]' \
+RUN pip install --no-cache-dir '.[dask,s3]' \
  && install -m 0755 deploy/docker-entrypoint.sh /usr/local/bin/pastel-entrypoint
 USER pastel
 # PASTEL_ROOT: where deploy/prefect.yaml's pull step finds the flows; PASTEL_HOME: pastel's work folder.
@@ -64,7 +64,7 @@ COPY flows ./flows
 COPY bench ./bench
 COPY deploy ./deploy
 # gsplat's CUDA kernels are compiled here, at install (not by its JIT on the first render: no nvcc at run time).
-RUN pip install --no-cache-dir --no-build-isolation '.[gpu,dask]'
+RUN pip install --no-cache-dir --no-build-isolation '.[gpu,dask,s3]'
 
 FROM ${CUDA_RUNTIME_IMAGE} AS cuda
 ENV DEBIAN_FRONTEND=noninteractive

@@ -4,9 +4,13 @@ A stage's key = its inputs (small manifests carrying content digests, and its
 stage config) + the code version of the ``pastel_core`` packages it runs.
 No ``RUN_ID``: a new run of the same job reuses every completed stage.
 Results and cache records are stored as JSON inside the artifact store, never
-in the user's home directory.
+in the user's home directory, or at ``store.results_url`` (an fsspec location
+that every worker reaches: S3, GCS, ...) through Prefect's
+``RemoteFileSystem`` block.
 """
 
+import functools
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,6 +18,8 @@ from typing import Any
 from prefect import Task
 from prefect.cache_policies import INPUTS, CachePolicy
 from prefect.context import TaskRunContext
+from prefect.filesystems import RemoteFileSystem
+from prefect.settings import PREFECT_API_URL
 
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.stages import stage_code_version
@@ -40,11 +46,24 @@ def stage_cache_policy(stage: str) -> CachePolicy:
     return policy + StageCodeVersion(stage=stage)
 
 
-def results_dir(store: StoreSpec) -> Path:
+@functools.cache
+def _remote(url: str, kind: str, api_url: str | None) -> RemoteFileSystem:
+    """``url/prefect/<kind>`` as a ``RemoteFileSystem`` block saved on the API server (Prefect refuses unsaved
+    result storage); one per URL, server and process."""
+    block = RemoteFileSystem(basepath=f"{url.rstrip('/')}/prefect/{kind}")
+    block.save(f"pastel-{kind}-{hashlib.sha256(url.encode()).hexdigest()[:12]}", overwrite=True)
+    return block
+
+
+def results_dir(store: StoreSpec) -> Path | RemoteFileSystem:
+    if store.results_url:
+        return _remote(store.results_url, "results", PREFECT_API_URL.value())
     return Path(store.root) / "prefect" / "results"
 
 
-def cache_keys_dir(store: StoreSpec) -> Path:
+def cache_keys_dir(store: StoreSpec) -> Path | RemoteFileSystem:
+    if store.results_url:
+        return _remote(store.results_url, "cache-keys", PREFECT_API_URL.value())
     return Path(store.root) / "prefect" / "cache-keys"
 
 

@@ -32,6 +32,12 @@ class StoreSpec(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     root: Path = Field(description="Store root folder; created on first write.")
     verify_on_read: bool = Field(True, description="Check each file's SHA-256 when it is read.")
+    results_url: str | None = Field(
+        None, pattern=r"^[a-z][a-z0-9+.-]*://\S+$",
+        description="fsspec URL (s3://bucket/prefix, gs://..., file:///...) for Prefect's task results and cache "
+                    "records, so that workers on other machines see the same cache; credentials come from the "
+                    "environment (AWS_* for S3). None: under the store's root. The artifact files themselves "
+                    "stay under `root`, which every worker must mount (a shared volume).")
 
 
 def sha256_file(path: Path) -> str:

@@ -37,6 +37,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--work", type=Path, default=None, help="work folder pastel owns (Prefect home, artifact "
                                                             "store, logs); default $PASTEL_HOME or ./.pastel")
     p.add_argument("--store", type=Path, default=None, help="artifact store root; default WORK/store")
+    p.add_argument("--results-url", default=None, metavar="URL",
+                   help="fsspec location (s3://bucket/prefix) for Prefect's results and cache records, shared by "
+                        "workers on other machines; default: under the store")
     p.add_argument("-v", "--verbose", action="store_true", help="show Prefect's INFO logs on the terminal")
     p.add_argument("--debug", action="store_true", help="show every log and the traceback of an error")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (logs still go to the log file)")

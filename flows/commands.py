@@ -30,7 +30,7 @@ def _setup(args: argparse.Namespace, command: str) -> tuple[Path, "StoreSpec"]: 
     _log_path = log_file_path(work, command)
     level = logging.DEBUG if args.debug else logging.INFO if args.verbose else logging.CRITICAL
     route_logs(_log_path, level)
-    return work, StoreSpec(root=(args.store or work / "store").resolve())
+    return work, StoreSpec(root=(args.store or work / "store").resolve(), results_url=args.results_url)
 
 
 def _params(args: argparse.Namespace):

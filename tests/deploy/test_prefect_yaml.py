@@ -60,3 +60,10 @@ def test_kubernetes_template_requests_a_gpu_and_mounts_the_storage():
     claims = {v["name"]: v.get("persistentVolumeClaim", {}) for v in pod["volumes"]}
     assert claims["data"]["readOnly"] and claims["results"]["claimName"] == "{{ results_claim }}"
     assert pod["securityContext"]["runAsNonRoot"] and pod["securityContext"]["runAsUser"] != 0
+
+
+def test_every_yaml_file_of_deploy_parses():
+    files = sorted((ROOT / "deploy").rglob("*.yaml"))
+    assert len(files) >= 3
+    for file in files:
+        assert all(doc for doc in yaml.safe_load_all(file.read_text())), file

@@ -18,6 +18,17 @@ ARG TORCH_INDEX_CUDA=https://download.pytorch.org/whl/cu130
 # GPU architectures gsplat is compiled for (A100, A10/RTX 30xx, L4/RTX 40xx, H100/H200).
 ARG TORCH_CUDA_ARCH_LIST="8.0;8.6;8.9;9.0"
 
+# ------------------------------------------------------------------------------------------- source
+# What both images install: the pins first (their layer is reused while only the code changes), then the code.
+FROM scratch AS source
+COPY requirements /opt/pastel/requirements
+COPY pyproject.toml README.md /opt/pastel/
+COPY pastel_core /opt/pastel/pastel_core
+COPY tasks /opt/pastel/tasks
+COPY flows /opt/pastel/flows
+COPY bench /opt/pastel/bench
+COPY deploy /opt/pastel/deploy
+
 # ---------------------------------------------------------------------------------------------- cpu
 FROM ${PYTHON_IMAGE} AS cpu
 ARG TORCH_INDEX_CPU
@@ -28,14 +39,9 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 RUN useradd --create-home --uid 1000 pastel
 WORKDIR /opt/pastel
-COPY requirements ./requirements
+COPY --from=source /opt/pastel/requirements ./requirements
 RUN pip install --no-cache-dir --index-url ${TORCH_INDEX_CPU} -r requirements/torch.txt
-COPY pyproject.toml README.md ./
-COPY pastel_core ./pastel_core
-COPY tasks ./tasks
-COPY flows ./flows
-COPY bench ./bench
-COPY deploy ./deploy
+COPY --from=source /opt/pastel ./
 RUN pip install --no-cache-dir '.[dask,s3]' \
  && install -m 0755 deploy/docker-entrypoint.sh /usr/local/bin/pastel-entrypoint
 USER pastel
@@ -55,14 +61,9 @@ RUN apt-get update \
 RUN python3 -m venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH
 WORKDIR /opt/pastel
-COPY requirements ./requirements
+COPY --from=source /opt/pastel/requirements ./requirements
 RUN pip install --no-cache-dir --index-url ${TORCH_INDEX_CUDA} -r requirements/torch.txt
-COPY pyproject.toml README.md ./
-COPY pastel_core ./pastel_core
-COPY tasks ./tasks
-COPY flows ./flows
-COPY bench ./bench
-COPY deploy ./deploy
+COPY --from=source /opt/pastel ./
 # gsplat's CUDA kernels are compiled here, at install (not by its JIT on the first render: no nvcc at run time).
 RUN pip install --no-cache-dir --no-build-isolation '.[gpu,dask,s3]'
 

@@ -29,6 +29,7 @@ from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.dataset import (
     DatasetJobConfig,
+    confined_scene,
     discover_scenes,
     mean_over_scenes,
     outcome_from_report,
@@ -41,9 +42,11 @@ from tasks.publish import artifact_key
 
 
 @task(name="scene", cache_policy=NO_CACHE, task_run_name="scene-{scene.name}")
-def scene_job(scene: Path, out: Path, store: StoreSpec, params: ReconstructParams, heavy_limit: str) -> RunReport:
-    """One scene's ``reconstruct_scene`` (a subflow: its own run in the UI)."""
-    return reconstruct_scene(scene=scene, out=out, store=store, params=params, heavy_limit=heavy_limit)
+def scene_job(scene: Path, root: Path, out: Path, store: StoreSpec, params: ReconstructParams,
+              heavy_limit: str) -> RunReport:
+    """One scene's ``reconstruct_scene`` (a subflow: its own run in the UI), if it lies inside ``root``."""
+    return reconstruct_scene(scene=confined_scene(scene, root), out=out, store=store, params=params,
+                             heavy_limit=heavy_limit)
 
 
 def _fresh_report(path: Path, since: float) -> RunReport | None:
@@ -101,8 +104,9 @@ def reconstruct_dataset(
     logger.info("dataset %s: %d scenes, %d at once on the %s runner", root, len(scenes), job.scenes_at_once,
                 job.runner)
     with _HeavyLimit(job) as limit, task_runner(job) as runner:
-        futures = [runner.submit(scene_job, {"scene": s, "out": Path(out) / s.name, "store": store,
-                                             "params": params, "heavy_limit": limit}) for s in scenes]
+        futures = [runner.submit(scene_job, {"scene": s, "root": Path(root), "out": Path(out) / s.name,
+                                             "store": store, "params": params, "heavy_limit": limit})
+                   for s in scenes]
         wait(futures)
     outcomes: list[SceneOutcome] = []
     for scene, future in zip(scenes, futures, strict=True):

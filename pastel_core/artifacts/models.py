@@ -10,7 +10,7 @@ import enum
 from typing import Literal
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
@@ -30,13 +30,22 @@ class ArtifactRef(BaseModel):
     """A file in the store, identified by its content."""
 
     model_config = _FROZEN
-    path: str = Field(description="Path relative to the store root (POSIX), objects/<sha[:2]>/<sha>.<ext>.")
+    path: str = Field(pattern=r"^objects/[0-9a-f]{2}/[0-9a-f]{64}\.[a-z0-9]{2,4}$",
+                      description="Path relative to the store root (POSIX), objects/<sha[:2]>/<sha>.<ext>: "
+                                  "nothing outside the store can be named.")
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="SHA-256 of the file's bytes, checked on read.")
     size_bytes: int = Field(ge=0, description="File size in bytes.")
     media_type: MediaType = Field(description="File format.")
     shape: tuple[int, ...] | None = Field(None, description="Array shape, when the file holds one array.")
     dtype: str | None = Field(None, description="Array dtype (numpy name), when the file holds one array.")
     meaning: str = Field("", description="What the data is: frame, axes order, units.")
+
+    @model_validator(mode="after")
+    def _path_is_the_content_address(self) -> "ArtifactRef":
+        expected = f"objects/{self.sha256[:2]}/{self.sha256}.{self.media_type.value}"
+        if self.path != expected:
+            raise ValueError(f"path {self.path!r} is not the content address {expected!r} of this file")
+        return self
 
 
 class Sim3(BaseModel):

@@ -53,6 +53,8 @@ class EstimateConfig(BaseModel):
                                                                       "fraction of moving pixels are moving "
                                                                       "(0 = per-pixel votes only).")
     colmap: ColmapConfig = Field(ColmapConfig(), description="pycolmap structure from motion.")
+    static_camera_deg: float = Field(1.0, ge=0, description="With the rotation-only fallback, a clip whose views "
+                                                            "turn less than this is a static camera: an error.")
     rotation_fallback: bool = Field(True, description="When SfM cannot register the clip, model a camera that "
                                                       "only rotates (chained homographies, constant depth).")
     planesweep: PlaneSweepConfig = Field(PlaneSweepConfig(), description="Plane-sweep multi-view depth.")
@@ -67,6 +69,14 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
     """The scene as shot by a camera that only rotates (``estimate/rotation.py``), when SfM failed."""
     log.warning("%s; falling back to a camera that only rotates", why)
     result = rotation_only_poses(rgb, known_K, scene.source.name)
+    rotations = result.cam_from_world[:, :3, :3]
+    cos = (np.einsum("nij,ij->n", rotations, rotations[0]) - 1.0) / 2.0  # trace(R_n R_0^T) = 1 + 2 cos(angle)
+    span_deg = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
+    if span_deg < cfg.static_camera_deg:
+        raise StageError(f"scene {scene.source.name}: the camera does not move (structure from motion found no "
+                         f"parallax and the views turn by {span_deg:.2f} deg at most over {len(rgb)} frames): "
+                         "nothing beyond the first view can be reconstructed; a static camera needs the scene's "
+                         "depth and poses (DyCheck, Kubric-4D)")
     depth = np.ones(rgb.shape[:3], np.float32)
     train = scene.splits["train"]
     updates = {

@@ -26,7 +26,7 @@ class NerfiesCamera(BaseModel):
     """``camera/<id>.json``: ``orientation`` is world-to-camera (OpenCV rows),
     ``position`` the camera centre; intrinsics at 1x, corner-origin pixels."""
 
-    model_config = ConfigDict(frozen=True, extra="ignore")
+    model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
     orientation: tuple[_Vec3, _Vec3, _Vec3]
     position: _Vec3
     focal_length: float = Field(gt=0)
@@ -41,7 +41,7 @@ class NerfiesCamera(BaseModel):
 class DycheckSplit(BaseModel):
     """``splits/<split>.json``."""
 
-    model_config = ConfigDict(frozen=True, extra="ignore")
+    model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
     frame_names: tuple[str, ...]
     camera_ids: tuple[int, ...]
     time_ids: tuple[int, ...]
@@ -50,7 +50,7 @@ class DycheckSplit(BaseModel):
 class DycheckDataset(BaseModel):
     """``dataset.json``."""
 
-    model_config = ConfigDict(frozen=True, extra="ignore")
+    model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
     count: int = Field(ge=0)
     num_exemplars: int = Field(ge=0)
     ids: tuple[str, ...]
@@ -61,7 +61,7 @@ class DycheckDataset(BaseModel):
 class DycheckSceneJson(BaseModel):
     """``scene.json``: normalised ``p' = (p - center) * scale``; near/far already x scale."""
 
-    model_config = ConfigDict(frozen=True, extra="ignore")
+    model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
     center: _Vec3
     scale: float = Field(gt=0)
     near: float = Field(gt=0)
@@ -71,7 +71,7 @@ class DycheckSceneJson(BaseModel):
 class DycheckExtra(BaseModel):
     """``extra.json``: bbox and lookat are normalised; ``up`` is in raw world."""
 
-    model_config = ConfigDict(frozen=True, extra="ignore")
+    model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
     factor: int = Field(2, ge=1)
     fps: float = Field(gt=0)
     bbox: tuple[_Vec3, _Vec3] | None = None
@@ -144,6 +144,8 @@ def read_depth(root: Path, factor: int, item: str, expected_wh: tuple[int, int])
         raise SceneError(path, f"{int((~np.isfinite(depth)).sum())} non-finite depth values")
     if (depth < 0).any():
         raise SceneError(path, f"negative depth (min {float(depth.min()):.3g}); expected z-depth >= 0")
+    if not (depth > 0).any():
+        raise SceneError(path, "no valid depth: every value is 0 (0 marks an invalid pixel)")
     return depth.astype(np.float32)
 
 

@@ -28,21 +28,21 @@ _VIEW_JSON = re.compile(r"^(scn\d+)_p0_v(\d+)\.json$")
 
 
 class KubricSceneMeta(BaseModel):
-    model_config = ConfigDict(extra="ignore")
+    model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
     resolution: tuple[int, int] = Field(description="(W, H) in pixels.")
     num_frames: int = Field(gt=0)
     frame_rate: float = Field(24.0, gt=0)
 
 
 class KubricCameraMeta(BaseModel):
-    model_config = ConfigDict(extra="ignore")
+    model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
     K: tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
     quaternions: list[tuple[float, float, float, float]] = Field(description="(w, x, y, z) per frame.")
     positions: list[tuple[float, float, float]]
 
 
 class KubricViewMeta(BaseModel):
-    model_config = ConfigDict(extra="ignore")
+    model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
     scene: KubricSceneMeta
     camera: KubricCameraMeta
 
@@ -115,6 +115,8 @@ def read_ball_depth(path: Path, wh: tuple[int, int]) -> np.ndarray:
     _check(path, depth, wh)
     if not np.isfinite(depth).all() or (depth < 0).any():
         raise SceneError(path, "depth has non-finite or negative values; expected distances >= 0")
+    if not (depth > 0).any():
+        raise SceneError(path, "no valid depth: every value is 0 (0 marks an invalid pixel)")
     return depth.astype(np.float32)
 
 

@@ -42,6 +42,14 @@ def discover_scenes(root: Path) -> list[Path]:
     return scenes
 
 
+def confined_scene(scene: Path, root: Path) -> Path:
+    """``scene`` resolved, when it lies inside the dataset ``root`` (a symbolic link out of it is an error)."""
+    resolved = Path(scene).resolve()
+    if not resolved.is_relative_to(Path(root).resolve()):
+        raise SceneError(scene, f"symbolic link leaves the dataset root {Path(root).resolve()} (to {resolved})")
+    return resolved
+
+
 def headline_metrics(scores: EvaluationArtifact) -> Metrics:
     """The primary method's val means, and its beyond means as ``beyond_<key>``."""
     out: Metrics = {}

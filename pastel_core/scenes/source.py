@@ -47,7 +47,8 @@ def detect_kind(root: Path) -> SceneKind:
 
 def fingerprint_folder(root: Path) -> tuple[str, int, int]:
     """``(sha256, num_files, total_bytes)`` over all regular files under root (or of root itself when it is
-    a file), in sorted relative-path order. Symbolic links to folders are not followed."""
+    a file), in sorted relative-path order. Symbolic links to folders are not followed; a link to a file
+    outside ``root`` is a ``SceneError`` (a scene reads only its own files)."""
     root = Path(root)
     digest = hashlib.sha256()
     num_files = total = 0
@@ -58,8 +59,11 @@ def fingerprint_folder(root: Path) -> tuple[str, int, int]:
         dirnames.sort()
         for name in filenames:
             entries.append(os.path.relpath(os.path.join(dirpath, name), root))
+    inside = root.resolve()
     for rel in sorted(entries):
         path = root / rel
+        if path.is_symlink() and not path.resolve().is_relative_to(inside):
+            raise SceneError(path, f"symbolic link leaves the scene folder (to {path.resolve()})")
         if not path.is_file():
             continue
         size = path.stat().st_size

@@ -63,6 +63,9 @@ def _print_report(report, out: Path) -> None:
 
 
 def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
+    from pastel_core.scenes.source import require_text_path
+
+    require_text_path(scene.resolve())  # before Prefect: run names and reports are JSON text
     work, store = _setup(args, "run")
     params = _params(args)
     from flows.reconstruct import reconstruct_scene

@@ -38,6 +38,7 @@ from pastel_core.jobs.dataset import (
     summary_rows,
 )
 from pastel_core.params import ReconstructParams
+from pastel_core.scenes.source import NOT_UTF8, printable_path
 from tasks.publish import artifact_key
 
 
@@ -103,14 +104,20 @@ def reconstruct_dataset(
     scenes = select_scenes(discover_scenes(root), job.only, Path(root))
     logger.info("dataset %s: %d scenes, %d at once on the %s runner", root, len(scenes), job.scenes_at_once,
                 job.runner)
+    named = [s for s in scenes if printable_path(s) == str(s)]  # a non-UTF-8 name cannot reach Prefect's API
     with _HeavyLimit(job) as limit, task_runner(job) as runner:
-        futures = [runner.submit(scene_job, {"scene": s, "root": Path(root), "out": Path(out) / s.name,
-                                             "store": store, "params": params, "heavy_limit": limit})
-                   for s in scenes]
-        wait(futures)
+        futures = {s: runner.submit(scene_job, {"scene": s, "root": Path(root), "out": Path(out) / s.name,
+                                                "store": store, "params": params, "heavy_limit": limit})
+                   for s in named}
+        wait(list(futures.values()))
     outcomes: list[SceneOutcome] = []
-    for scene, future in zip(scenes, futures, strict=True):
-        run_dir = Path(out) / scene.name
+    for scene in scenes:
+        if scene not in futures:
+            shown = Path(printable_path(scene))
+            outcomes.append(outcome_from_report(None, shown, Path(out) / shown.name, 0.0, f"{shown}: {NOT_UTF8}"))
+            logger.warning("scene %s failed: %s", shown.name, outcomes[-1].error)
+            continue
+        future, run_dir = futures[scene], Path(out) / scene.name
         result = future.state.result(raise_on_failure=False)
         report = result if isinstance(result, RunReport) else _fresh_report(run_dir / "report.json", started)
         error = None if isinstance(result, RunReport) else one_line(result)

@@ -43,6 +43,9 @@ def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
         # Compiled Numba kernels (pastel_core.panorama.kernels) are cached here, not next to an
         # installed package (often read-only) nor in $HOME; numba reads it at import.
         "NUMBA_CACHE_DIR": str(work_dir / "cache" / "numba"),
+        # FFmpeg inside OpenCV prints its own lines ("moov atom not found") on stderr for a broken video;
+        # pastel reports the error itself, in one line.
+        "OPENCV_FFMPEG_LOGLEVEL": "-8",
     }
     applied = {}
     for key, value in defaults.items():

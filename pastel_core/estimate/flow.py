@@ -68,7 +68,8 @@ class RaftFlow:
             raise BackendError(f"flow backend 'raft' needs torchvision (pip install 'pastel[gpu]'): {exc}") from None
         self._torch = torch
         self._model = raft_large(weights=None)
-        self._model.load_state_dict(torch.load(Path(weights_dir) / RAFT_CHECKPOINT, map_location="cpu"))
+        self._model.load_state_dict(torch.load(Path(weights_dir) / RAFT_CHECKPOINT, map_location="cpu",
+                                                weights_only=True))
         self._model.eval().to(device)
         self._device, self._iterations = device, iterations
 

@@ -8,7 +8,7 @@ come from ``dycheck_layout``.
 
 import json
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -20,6 +20,8 @@ from pastel_core.fileio.resample import resize_depth
 
 _M = TypeVar("_M", bound=BaseModel)
 _Vec3 = tuple[float, float, float]
+#: A frame id names files (rgb/2x/<id>.png, camera/<id>.json): one plain name, never a path.
+_ItemId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")]
 
 
 class NerfiesCamera(BaseModel):
@@ -42,7 +44,7 @@ class DycheckSplit(BaseModel):
     """``splits/<split>.json``."""
 
     model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
-    frame_names: tuple[str, ...]
+    frame_names: tuple[_ItemId, ...]
     camera_ids: tuple[int, ...]
     time_ids: tuple[int, ...]
 
@@ -53,9 +55,9 @@ class DycheckDataset(BaseModel):
     model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
     count: int = Field(ge=0)
     num_exemplars: int = Field(ge=0)
-    ids: tuple[str, ...]
-    train_ids: tuple[str, ...]
-    val_ids: tuple[str, ...] = ()
+    ids: tuple[_ItemId, ...]
+    train_ids: tuple[_ItemId, ...]
+    val_ids: tuple[_ItemId, ...] = ()
 
 
 class DycheckSceneJson(BaseModel):

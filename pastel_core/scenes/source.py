@@ -76,9 +76,26 @@ def fingerprint_folder(root: Path) -> tuple[str, int, int]:
     return digest.hexdigest(), num_files, total
 
 
+NOT_UTF8 = "the path is not valid UTF-8; rename the folder or file"
+
+
+def printable_path(path: Path) -> str:
+    """``path`` as text, undecodable bytes as ``\\xNN`` escapes (safe in JSON and on any terminal)."""
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
+def require_text_path(path: Path) -> Path:
+    """``path``, if it is valid UTF-8 (manifests and reports are JSON); else a ``SceneError``."""
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        raise SceneError(printable_path(path), NOT_UTF8) from None
+    return path
+
+
 def describe_scene(root: Path) -> SceneSource:
     """A ``SceneSource`` for the folder: its kind, name and content digest."""
-    root = Path(root).resolve()
+    root = require_text_path(Path(root).resolve())
     kind = detect_kind(root)
     sha, num_files, total = fingerprint_folder(root)
     name = root.stem if root.is_file() else root.name

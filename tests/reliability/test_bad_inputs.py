@@ -1,0 +1,59 @@
+"""Every case of the broken-input corpus gets its typed error naming the file and the problem, and leaves
+what the store already held intact."""
+
+import shutil
+
+import pytest
+
+from pastel_core.estimate.stage import EstimateConfig, estimate_scene
+from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.scenes.source import describe_scene, printable_path
+from pastel_core.synth import export
+from tests.reliability.corpus import CASES
+
+
+@pytest.fixture(scope="module")
+def bases(tiny_scene, tmp_path_factory):
+    root = tmp_path_factory.mktemp("bases")
+    return {"dycheck": tiny_scene, "kubric": export.export_kubric(tiny_scene, root / "scn00001"),
+            "nsff": export.export_nsff(tiny_scene, root / "nsff")}
+
+
+@pytest.fixture(scope="module")
+def filled_store(tiny_scene, tmp_path_factory):
+    """A store that already holds a good scene: no failure may damage it."""
+    store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("filled") / "store"))
+    scene = ingest_scene(describe_scene(tiny_scene), IngestConfig(), store)
+    return store, scene.refs()
+
+
+def test_the_corpus_is_large_and_its_names_unique():
+    assert len(CASES) >= 30 and len({c.name for c in CASES}) == len(CASES)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_broken_input_is_a_typed_error_naming_the_file(case, bases, filled_store, tmp_path):
+    work = tmp_path / "case"
+    if case.base == "none":
+        work.mkdir()
+    else:
+        work = work / bases[case.base].name  # Kubric-4D names its files after the folder
+        shutil.copytree(bases[case.base], work, symlinks=True)
+    scene_path = case.breaker(work)
+    store, refs = filled_store
+    with pytest.raises(case.error, match=case.match) as info:
+        scene = ingest_scene(describe_scene(scene_path), IngestConfig(require_depth=True), store)
+        if case.estimate:
+            estimate_scene(scene, EstimateConfig(), store)
+        else:
+            pytest.fail(f"{case.name}: ingest accepted the broken input")
+    error = info.value
+    if hasattr(error, "path"):
+        assert printable_path(error.path).endswith(case.path_suffix), (error.path, case.path_suffix)
+    message = str(error)
+    assert "\n" not in message.strip() and len(message) < 600
+    message.encode("utf-8")  # printable in a report or a terminal
+    assert all(store.is_intact(ref) for ref in refs)  # nothing already stored is damaged
+    leftovers = list((store.root / "tmp").glob("*")) if (store.root / "tmp").exists() else []
+    assert not leftovers, leftovers

@@ -8,7 +8,7 @@
     pastel eval PRED_DIR SCENE --protocol dycheck [--json]               score a folder of predictions
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--layout kubric4d, nsff, video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
-    pastel bench {synth,panorama,warp,prior,raster,pipeline,estimate} [--json]    benchmarks (JSON on stdout)
+    pastel bench {synth,panorama,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON on stdout)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
 (repeatable; ``pastel run --help`` lists every key). Prefect is configured (offline, quiet, embedded
@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-BENCHES = ("synth", "panorama", "warp", "prior", "raster", "pipeline", "estimate")
+BENCHES = ("synth", "panorama", "warp", "prior", "raster", "pipeline", "estimate", "reliability")
 
 
 def _params_epilog() -> str:
@@ -151,7 +151,9 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON (always on; kept for symmetry)")
     p.add_argument("--presets", nargs="+", default=["tiny", "demo", "bench"], help="synth: presets to time")
     p.add_argument("--scene", type=Path, default=None, help="the scene to run on (default: generated)")
-    p.add_argument("--work", type=Path, default=None, help="pipeline: work folder (default: a temporary one)")
+    p.add_argument("--work", type=Path, default=None, help="pipeline, reliability: work folder (default: a "
+                                                           "temporary one)")
+    p.add_argument("--trials", type=int, default=3, help="reliability: kills per stage (default 3)")
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     return parser
 

@@ -212,6 +212,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     elif args.name == "estimate":
         from bench.estimate import bench_estimate
         result = bench_estimate(args.scene)
+    elif args.name == "reliability":
+        from bench.reliability import bench_reliability
+        result = bench_reliability(args.scene, args.work, args.trials)
     elif args.name == "pipeline":
         from bench.pipeline import bench_pipeline
         result = bench_pipeline(args.scene, args.work)

@@ -1,0 +1,22 @@
+"""A sample of the crash matrix (``pastel bench reliability`` runs all of it): ``pastel run`` killed with
+SIGKILL inside a stage; nothing partial is visible, and the re-run reuses exactly the finished stages and
+gives the outputs of an uninterrupted run, byte for byte."""
+
+from bench.reliability import ORDER, crash_matrix
+
+#: One trial each: the first stage (during the server's start or ingest), a CPU stage, the fit (a long
+#: optimisation writing checkpoints) and the last.
+SAMPLE = ("ingest", "panorama", "fit", "evaluate")
+
+
+def test_sigkill_inside_stages_then_resume_equals_uninterrupted(tiny_scene, tmp_path):
+    summary = crash_matrix(tiny_scene, tmp_path, stages=SAMPLE, trials=1, seed=1)
+    for result in summary["results"]:
+        assert result["killed_by_signal"] and result["killed_in"] in ORDER, result
+        assert not result["partial_files"], result
+        assert result["resumed"], result
+        assert result["reused_exactly_the_finished"], result  # no completed stage recomputed, none skipped
+        assert result["identical"], result
+    assert summary["survived"] == summary["trials"] == len(SAMPLE)
+    landed = sum(r["killed_in"] == r["stage"] for r in summary["results"])
+    assert landed >= len(SAMPLE) // 2, summary["results"]  # most kills hit the stage they aimed at

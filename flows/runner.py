@@ -3,6 +3,8 @@ cache hits, re-run a stage whose cached manifest points to damaged files, and
 record everything for ``report.json``."""
 
 import datetime as dt
+import hashlib
+import inspect
 import json
 import re
 import time
@@ -16,10 +18,11 @@ import pastel_core
 from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
 from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
+from pastel_core.fileio.locks import exclusive
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.jobs.dataset import headline_metrics
 from pastel_core.stages import stage_code_version
-from tasks.caching import bind_to_store
+from tasks.caching import bind_to_store, stage_cache_policy
 from tasks.slots import stage_times
 
 
@@ -72,7 +75,23 @@ class StageRunner:
         return manifest
 
     def _run_task(self, stage: str, task: Task, args: tuple) -> tuple[Any, bool]:
-        """(manifest, cache hit); a cached manifest whose files are damaged is recomputed."""
+        """(manifest, cache hit); a cached manifest whose files are damaged is recomputed.
+
+        Runs sharing the store compute a stage with the same inputs once: the first takes the stage's lock
+        (``STORE/locks/``), the others wait for it, say so in the log, and then find its cache record.
+        """
+        names = list(inspect.signature(task.fn).parameters)
+        key = stage_cache_policy(stage).compute_key(None, dict(zip(names, args, strict=True)), {})
+        lock = self.store.root / "locks" / f"{stage}-{hashlib.sha256(key.encode()).hexdigest()[:32]}.lock"
+
+        def waiting(holder: str) -> None:
+            get_run_logger().warning("stage %s: the same computation is running in %s; waiting for it", stage,
+                                     holder)
+
+        with exclusive(lock, on_wait=waiting):
+            return self._run_task_unlocked(stage, task, args)
+
+    def _run_task_unlocked(self, stage: str, task: Task, args: tuple) -> tuple[Any, bool]:
         state = bind_to_store(task, stage, self.store_spec)(*args, return_state=True)
         cache_hit = state.name == "Cached"
         manifest = state.result()

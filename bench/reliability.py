@@ -8,8 +8,9 @@ several trials per stage; after each kill:
 * the same command, run again, finishes, reuses every stage that had finished (cache hits) and recomputes
   the rest, and its outputs (every artifact's SHA-256, the metrics) equal those of an uninterrupted run.
 
-A stage's window is measured on the uninterrupted run (when each stage's manifest appears); a trial waits
-for the previous stage's manifest, then sleeps a random fraction of the window. Prints JSON; CI runs a
+A stage's window is measured on an uninterrupted run (when each stage's manifest appears), after a first
+one that compiles the Numba kernels and must give the same outputs; a trial waits for the previous stage's
+manifest, then sleeps a random fraction of the window. Prints JSON; CI runs a
 sample of it (tests/reliability/test_crash_matrix.py).
 """
 
@@ -37,8 +38,12 @@ def _command(scene: Path, out: Path, work: Path) -> list[str]:
             "--preset", "smoke", "--no-progress"]
 
 
-def _env() -> dict[str, str]:
-    return {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "NUMBA_CACHE_DIR"))}
+def _env(root: Path) -> dict[str, str]:
+    """The user's environment, less Prefect's settings; one Numba cache for every run of the matrix (the
+    kernels compile once, and a kill during a compile must not break the next run)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "NUMBA_CACHE_DIR"))}
+    env["NUMBA_CACHE_DIR"] = str(root / "numba-cache")
+    return env
 
 
 def run_outputs(run: Path) -> dict:
@@ -95,10 +100,10 @@ def _manifest_times(proc: subprocess.Popen, out: Path, timeout: float) -> dict[s
     return seen
 
 
-def reference_run(scene: Path, root: Path, timeout: float = 900) -> dict:
+def reference_run(scene: Path, root: Path, name: str = "reference", timeout: float = 900) -> dict:
     """An uninterrupted run: its outputs and each stage's window (start, end) in seconds from launch."""
-    out, work = root / "reference" / "out", root / "reference" / "work"
-    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=_env(), stdout=subprocess.DEVNULL,
+    out, work = root / name / "out", root / name / "work"
+    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=_env(root), stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     times = _manifest_times(proc, out, timeout)
     _, stderr = proc.communicate(timeout=60)
@@ -118,7 +123,7 @@ def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference:
     out, work = root / name / "out", root / name / "work"
     index = ORDER.index(stage)
     start, end = reference["windows"][stage]
-    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=_env(), stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=_env(root), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     launched = time.monotonic()
     marker = out / "stages" / f"{ORDER[index - 1]}.json" if index else None
@@ -133,7 +138,7 @@ def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference:
     killed_in = ORDER[len(finished)] if len(finished) < len(ORDER) else "after the last stage"
     partial = partial_files(work, out)
 
-    resumed = subprocess.run(_command(scene, out, work), cwd=REPO, env=_env(), capture_output=True, text=True,
+    resumed = subprocess.run(_command(scene, out, work), cwd=REPO, env=_env(root), capture_output=True, text=True,
                              timeout=timeout)
     result = {"stage": stage, "fraction": round(fraction, 3), "killed_in": killed_in,
               "killed_by_signal": proc.returncode == -signal.SIGKILL, "finished_before_kill": finished,
@@ -156,12 +161,14 @@ def crash_matrix(scene: Path, root: Path, stages: tuple[str, ...] = ORDER, trial
         raise ValueError(f"unknown stages {sorted(unknown)}; known: {', '.join(ORDER)}")
     rng = random.Random(seed)
     started = time.perf_counter()
+    warmup = reference_run(scene, root, "warmup")  # compiles the Numba kernels: the windows are then warm
     reference = reference_run(scene, root)
     results = [crash_trial(scene, root, stage, rng.uniform(0.05, 0.9), reference)
                for stage in stages for _ in range(trials)]
     survived = [r for r in results if r["resumed"] and r.get("identical") and not r["partial_files"]
                 and r.get("reused_exactly_the_finished")]
     return {"scene": str(scene), "trials": len(results), "survived": len(survived),
+            "uninterrupted_runs_identical": warmup["outputs"] == reference["outputs"],
             "stage_windows_s": {s: round(b - a, 2) for s, (a, b) in reference["windows"].items()},
             "killed_in": {s: sum(r["killed_in"] == s for r in results) for s in ORDER},
             "seconds": round(time.perf_counter() - started, 1), "results": results}

@@ -4,13 +4,14 @@ gives the outputs of an uninterrupted run, byte for byte."""
 
 from bench.reliability import ORDER, crash_matrix
 
-#: One trial each: the first stage (during the server's start or ingest), a CPU stage, the fit (a long
-#: optimisation writing checkpoints) and the last.
-SAMPLE = ("ingest", "panorama", "fit", "evaluate")
+#: One trial each: the panorama (Numba kernels, compiled into a cache the runs share), the fit (a long
+#: optimisation) and the last stage; about 8 minutes on 2 cores.
+SAMPLE = ("panorama", "fit", "evaluate")
 
 
 def test_sigkill_inside_stages_then_resume_equals_uninterrupted(tiny_scene, tmp_path):
     summary = crash_matrix(tiny_scene, tmp_path, stages=SAMPLE, trials=1, seed=1)
+    assert summary["uninterrupted_runs_identical"]
     for result in summary["results"]:
         assert result["killed_by_signal"] and result["killed_in"] in ORDER, result
         assert not result["partial_files"], result

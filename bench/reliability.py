@@ -14,7 +14,6 @@ manifest, then sleeps a random fraction of the window. Prints JSON; CI runs a
 sample of it (tests/reliability/test_crash_matrix.py).
 """
 
-import hashlib
 import json
 import os
 import random
@@ -27,6 +26,7 @@ from pathlib import Path
 
 import cv2
 
+from pastel_core.fileio.store import sha256_file
 from pastel_core.stages import STAGES
 
 ORDER = ("ingest", "estimate", "panorama", "trajectory", "expand", "prior", "fit", "refine", "render", "evaluate")
@@ -70,7 +70,7 @@ def partial_files(work: Path, out: Path) -> list[str]:
     """Files a reader could see that are incomplete (empty list: none)."""
     problems = []
     for obj in (work / "store" / "objects").rglob("*") if (work / "store" / "objects").exists() else ():
-        if obj.is_file() and hashlib.sha256(obj.read_bytes()).hexdigest() != obj.name.split(".")[0]:
+        if obj.is_file() and sha256_file(obj) != obj.name.split(".")[0]:
             problems.append(f"{obj}: content does not match its address")
     for folder in (out, work / "store" / "prefect"):
         for path in folder.rglob("*.json") if folder.exists() else ():

@@ -54,10 +54,15 @@ def trajectory_error(estimate: np.ndarray, truth: np.ndarray) -> TrajectoryError
     def steps(poses):
         return poses[1:, :3, :3] @ np.transpose(poses[:-1, :3, :3], (0, 2, 1))
 
-    rel = np.einsum("nji,njk->nik", steps(estimate), steps(truth))
-    angle = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    angle = rotation_angles_deg(steps(estimate), steps(truth))
     rotation = float(angle.mean()) if len(angle) else 0.0
     return TrajectoryError(ate_rms=ate, path_length=length, scale=scale, rotation_deg=rotation)
+
+
+def rotation_angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle (degrees) of ``a_n^T b_n`` for rotation stacks ``[N, 3, 3]``: trace(a^T b) = 1 + 2 cos(angle)."""
+    cos = (np.einsum("nij,nij->n", a, b) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def depth_abs_rel(estimate: np.ndarray, truth: np.ndarray, static: np.ndarray | None = None,

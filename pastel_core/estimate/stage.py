@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.models import SceneArtifact, SplitArtifact
 from pastel_core.errors import StageError
+from pastel_core.estimate.accuracy import rotation_angles_deg
 from pastel_core.estimate.depth import PlaneSweepConfig, multiview_depth
 from pastel_core.estimate.flow import make_flow
 from pastel_core.estimate.learned_depth import LearnedDepth, align_video, metric_scale
@@ -70,8 +71,7 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
     log.warning("%s; falling back to a camera that only rotates", why)
     result = rotation_only_poses(rgb, known_K, scene.source.name)
     rotations = result.cam_from_world[:, :3, :3]
-    cos = (np.einsum("nij,ij->n", rotations, rotations[0]) - 1.0) / 2.0  # trace(R_n R_0^T) = 1 + 2 cos(angle)
-    span_deg = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
+    span_deg = float(rotation_angles_deg(rotations, np.broadcast_to(rotations[0], rotations.shape)).max())
     if span_deg < cfg.static_camera_deg:
         raise StageError(f"scene {scene.source.name}: the camera does not move (structure from motion found no "
                          f"parallax and the views turn by {span_deg:.2f} deg at most over {len(rgb)} frames): "

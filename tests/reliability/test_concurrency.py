@@ -3,13 +3,13 @@ folder that holds it. Each stage is computed once (the other run waits for it, s
 finish with the same outputs, and every object in the store is intact. (The waiting itself, its message and
 a crashed holder: tests/fileio/test_locks.py.)"""
 
-import hashlib
 import json
 import os
 import subprocess
 import sys
 
 from bench.reliability import ORDER, run_outputs
+from pastel_core.fileio.store import sha256_file
 from tests.flows.test_cli import ROOT, _pastel
 
 
@@ -32,5 +32,5 @@ def test_a_run_and_a_dataset_job_on_one_store_compute_each_stage_once(tiny_scene
     assert computed == dict.fromkeys(ORDER, 1), computed  # no stage computed twice, none skipped
     assert run_outputs(tmp_path / "run") == run_outputs(tmp_path / "job" / tiny_scene.name)
     for obj in (store / "objects").rglob("*.*"):
-        assert hashlib.sha256(obj.read_bytes()).hexdigest() == obj.name.split(".")[0], obj
+        assert sha256_file(obj) == obj.name.split(".")[0], obj
     assert sum(st["cache_hit"] for r in reports for st in r["stages"]) == len(ORDER)

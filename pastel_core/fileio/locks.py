@@ -10,7 +10,6 @@ POSIX byte-range locks, which NFSv4 servers honour across machines.)
 import contextlib
 import fcntl
 import os
-import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -55,7 +54,7 @@ def exclusive(path: Path, on_wait: Callable[[str], None] | None = None, poll_s: 
                     time.sleep(poll_s)
             handle.seek(0)
             handle.truncate()
-            handle.write(f"{socket.gethostname()} pid {os.getpid()}\n")
+            handle.write(f"{os.uname().nodename} pid {os.getpid()}\n")
             handle.flush()
             try:
                 yield time.monotonic() - start

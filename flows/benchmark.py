@@ -17,6 +17,7 @@ from prefect.artifacts import create_markdown_artifact
 
 import pastel_core
 from flows.dataset import reconstruct_dataset
+from flows.runner import publish_page
 from pastel_core.artifacts.jobs import BenchmarkRecord
 from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.store import StoreSpec
@@ -29,6 +30,7 @@ from pastel_core.jobs.benchmark import (
 )
 from pastel_core.jobs.dataset import DatasetJobConfig
 from pastel_core.jobs.presets import preset_params
+from pastel_core.report.dataset import write_dataset_report
 from tasks.publish import artifact_key
 
 
@@ -57,6 +59,8 @@ def benchmark(
     atomic_write_text(Path(out) / "benchmark.md", markdown)
     create_markdown_artifact(markdown=markdown, key=artifact_key("benchmark", dataset, preset),
                              description=f"nightly {dataset} benchmark ({preset})")
+    publish_page(lambda: write_dataset_report(Path(out), record.summary, record), f"{dataset} benchmark ({preset})",
+                 artifact_key("benchmark", dataset, preset, "page"))
     for c in record.regressions:
         logger.warning("regression: %s %.4f -> %.4f", c.metric, c.previous, c.current)
     return record

@@ -8,6 +8,7 @@
     pastel eval PRED_DIR SCENE --protocol dycheck [--json]               score a folder of predictions
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--layout kubric4d, nsff, video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
+    pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
     pastel bench {synth,panorama,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON on stdout)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
@@ -133,6 +134,10 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("path", type=Path)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--factor", type=int, default=2, help="image factor for a scene (DyCheck: 2)")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
+
+    p = sub.add_parser("report", help="rebuild report.html of a run folder or a dataset job from its artifacts")
+    p.add_argument("path", type=Path, help="run folder (report.json) or dataset job folder (summary.json)")
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
 
     p = sub.add_parser("eval", help="score a folder of predicted images (sorted names) against a scene's views")

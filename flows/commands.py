@@ -60,6 +60,8 @@ def _print_report(report, out: Path) -> None:
     if (out / "metrics.md").exists():
         print("\n" + (out / "metrics.md").read_text())
     print(f"report: {out / 'report.json'}")
+    if (out / "report.html").is_file():
+        print(f"report: {out / 'report.html'}")
 
 
 def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
@@ -109,6 +111,8 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     print_table(f"{summary.root}: {len(summary.scenes) - len(summary.failed)}/{len(summary.scenes)} completed "
                 f"in {summary.seconds:.0f} s", summary_rows(summary))
     print(f"summary: {args.out.resolve() / 'summary.md'}")
+    if (args.out.resolve() / "report.html").is_file():
+        print(f"report: {args.out.resolve() / 'report.html'}")
     for o in summary.failed:
         print(f"pastel: scene {o.scene} failed: {o.failed_stage + ': ' if o.failed_stage else ''}{o.error} "
               f"(log: {_log_path})", file=sys.stderr)
@@ -128,6 +132,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
                            preset=args.preset, history=args.history.resolve() if args.history else None,
                            tolerance=tolerance, job=job)
     print((args.out.resolve() / "benchmark.md").read_text())
+    if (args.out.resolve() / "report.html").is_file():
+        print(f"report: {args.out.resolve() / 'report.html'}")
     if record.summary.failed:
         return 1
     return 3 if record.regressions else 0
@@ -175,6 +181,28 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     else:
         for key, value in payload.items():
             print(f"{key}: {json.dumps(value) if not isinstance(value, str) else value}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Rebuild report.html from what a run or a dataset job wrote (nothing is recomputed)."""
+    from pastel_core.artifacts.jobs import DatasetSummary
+    from pastel_core.errors import ArtifactError
+    from pastel_core.report.dataset import write_dataset_report
+    from pastel_core.report.load import read_model
+    from pastel_core.report.scene import write_scene_report
+
+    folder = args.path.resolve()
+    if (folder / "summary.json").is_file():
+        summary = read_model(folder / "summary.json", DatasetSummary)
+        for o in summary.scenes:
+            if (Path(o.run_dir) / "report.json").is_file():
+                print(f"report: {write_scene_report(Path(o.run_dir))}")
+        print(f"report: {write_dataset_report(folder, summary)}")
+    elif (folder / "report.json").is_file():
+        print(f"report: {write_scene_report(folder)}")
+    else:
+        raise ArtifactError(folder, "holds neither report.json (a run folder) nor summary.json (a dataset job)")
     return 0
 
 
@@ -226,4 +254,5 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"run": cmd_run, "demo": cmd_demo, "dataset": cmd_dataset, "benchmark": cmd_benchmark,
-            "ablate": cmd_ablate, "synth": cmd_synth, "inspect": cmd_inspect, "eval": cmd_eval, "bench": cmd_bench}
+            "ablate": cmd_ablate, "synth": cmd_synth, "inspect": cmd_inspect, "report": cmd_report,
+            "eval": cmd_eval, "bench": cmd_bench}

@@ -21,7 +21,7 @@ from prefect.futures import wait
 from prefect.runtime import flow_run
 
 from flows.reconstruct import reconstruct_scene
-from flows.runner import one_line
+from flows.runner import one_line, publish_page
 from flows.task_runners import task_runner
 from pastel_core.artifacts.jobs import DatasetSummary, SceneOutcome
 from pastel_core.artifacts.report import RunReport
@@ -38,6 +38,7 @@ from pastel_core.jobs.dataset import (
     summary_rows,
 )
 from pastel_core.params import ReconstructParams
+from pastel_core.report.dataset import write_dataset_report
 from pastel_core.scenes.source import NOT_UTF8, printable_path
 from tasks.publish import artifact_key
 
@@ -140,3 +141,5 @@ def _publish(summary: DatasetSummary, out: Path) -> None:
                                       f"{len(summary.scenes) - len(summary.failed)}/{len(summary.scenes)} completed")
     create_markdown_artifact(markdown=markdown, key=artifact_key("dataset", name, "report"),
                              description=f"dataset job {summary.root}")
+    publish_page(lambda: write_dataset_report(out, summary), f"dataset job {summary.root}",
+                 artifact_key("dataset", name, "page"))

@@ -3,17 +3,11 @@
 import json
 from pathlib import Path
 
-from pastel_core.artifacts.models import SceneArtifact
-from pastel_core.artifacts.panorama import PanoramaArtifact
+from pastel_core.artifacts.manifests import STAGE_MANIFESTS
 from pastel_core.artifacts.report import RunReport
-from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.errors import SceneError
 from pastel_core.fileio.dycheck import read_json
 from pastel_core.scenes.summary import summarize_scene
-
-#: Manifest model of each stage's ``stages/<name>.json``.
-STAGE_MANIFESTS = {"ingest": SceneArtifact, "estimate": SceneArtifact, "panorama": PanoramaArtifact,
-                   "trajectory": TrajectoryArtifact}
 
 
 def inspect_run(run_dir: Path) -> dict:
@@ -23,9 +17,7 @@ def inspect_run(run_dir: Path) -> dict:
         if record.manifest is None:
             continue
         path = run_dir / record.manifest
-        model = STAGE_MANIFESTS.get(record.name)
-        data = read_json(path)
-        stages[record.name] = model.model_validate(data).model_dump(mode="json") if model else data
+        stages[record.name] = STAGE_MANIFESTS[record.name].model_validate(read_json(path)).model_dump(mode="json")
     return {"kind": "run", "report": report.model_dump(mode="json"), "manifests": stages}
 
 

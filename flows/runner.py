@@ -6,12 +6,13 @@ import datetime as dt
 import hashlib
 import inspect
 import json
-import re
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from prefect import Task, get_run_logger
+from prefect.artifacts import create_link_artifact
 from pydantic import BaseModel
 
 import pastel_core
@@ -21,8 +22,11 @@ from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.locks import exclusive
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.jobs.dataset import headline_metrics
+from pastel_core.report.render import slug
+from pastel_core.report.scene import write_scene_report
 from pastel_core.stages import stage_code_version
 from tasks.caching import bind_to_store, stage_cache_policy
+from tasks.publish import artifact_key
 from tasks.slots import stage_times
 
 
@@ -116,7 +120,7 @@ class StageRunner:
             atomic_write_bytes(self.out_dir / "mean_metrics_dict.json", self.store.get_bytes(scores.mean_metrics))
         for split in scores.splits:
             for frame in split.frames:
-                method = re.sub(r"[^a-z0-9]+", "-", split.method.lower()).strip("-")
+                method = slug(split.method)
                 atomic_write_bytes(self.out_dir / "error_maps" / method / split.split / f"{frame.item_id}.png",
                                    self.store.get_bytes(frame.error_map))
 
@@ -131,6 +135,21 @@ class StageRunner:
         )
         atomic_write_text(self.out_dir / "report.json",
                           json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))
+        publish_page(lambda: write_scene_report(self.out_dir), f"run report of {scene}", artifact_key("report", scene))
         return report
+
+
+def publish_page(write: Callable[[], Path], what: str, key: str) -> Path | None:
+    """Write an HTML report and publish its path as a Prefect link artifact; a report that cannot be
+    written is a warning, never a failed run (``report.json`` and every artifact are already written)."""
+    logger = get_run_logger()
+    try:
+        path = write()
+    except Exception as exc:  # noqa: BLE001  (the page is for people; the run's results stand without it)
+        logger.warning("%s: report.html not written: %s", what, one_line(exc))
+        return None
+    create_link_artifact(link=path.as_uri(), link_text=path.name, key=key, description=what)
+    logger.info("%s: %s", what, path)
+    return path
 
 

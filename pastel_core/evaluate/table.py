@@ -3,16 +3,31 @@
 from pastel_core.artifacts.evaluate import SplitScore
 from pastel_core.evaluate.protocols import Protocol
 
-_COLUMNS = {"val": (("PSNR", "psnr"), ("SSIM", "ssim"), ("LPIPS", "lpips"), ("mPSNR", "mpsnr"), ("mSSIM", "mssim"),
-                    ("mLPIPS", "mlpips")),
-            "beyond": (("PSNR", "psnr"), ("SSIM", "ssim"), ("LPIPS", "lpips"), ("PSNR unseen", "psnr_unseen"),
-                       ("SSIM unseen", "ssim_unseen"), ("LPIPS unseen", "lpips_unseen"))}
+#: Columns of each split's table: (label, metric key), as in the paper's Table 1.
+SPLIT_COLUMNS = {
+    "val": (("PSNR", "psnr"), ("SSIM", "ssim"), ("LPIPS", "lpips"), ("mPSNR", "mpsnr"), ("mSSIM", "mssim"),
+            ("mLPIPS", "mlpips")),
+    "beyond": (("PSNR", "psnr"), ("SSIM", "ssim"), ("LPIPS", "lpips"), ("PSNR unseen", "psnr_unseen"),
+               ("SSIM unseen", "ssim_unseen"), ("LPIPS unseen", "lpips_unseen")),
+}
 
 
-def _cell(value: float | None, key: str) -> str:
+def metric_order(keys) -> list[str]:
+    """Metric keys as the tables order them: the val columns, then each other split's (``<split>_<key>``),
+    then anything else by name."""
+    order = [k for _, k in SPLIT_COLUMNS["val"]]
+    order += [k for _, k in SPLIT_COLUMNS["beyond"] if k not in order]
+    order += [f"{split}_{k}" for split, columns in SPLIT_COLUMNS.items() if split != "val" for _, k in columns]
+    rank = {k: i for i, k in enumerate(order)}
+    return sorted(keys, key=lambda k: (rank.get(k, len(rank)), k))
+
+
+def format_metric(value: float | None, key: str, signed: bool = False) -> str:
+    """A metric as every table shows it: PSNR (dB) with 2 decimals, the others with 3; None is n/a."""
     if value is None:
         return "n/a"
-    return f"{value:.2f}" if "psnr" in key else f"{value:.3f}"
+    digits = 2 if "psnr" in key else 3
+    return f"{value:+.{digits}f}" if signed else f"{value:.{digits}f}"
 
 
 def metric_table(scene: str, protocol: Protocol, scores: list[SplitScore], lpips_reason: str | None) -> str:
@@ -22,10 +37,11 @@ def metric_table(scene: str, protocol: Protocol, scores: list[SplitScore], lpips
         return "\n".join(lines + ["No evaluation views: the scene has no val or beyond split with images."])
     for split in dict.fromkeys(s.split for s in scores):
         rows = [s for s in scores if s.split == split]
-        columns = [c for c in _COLUMNS.get(split, _COLUMNS["val"]) if c[1] in rows[0].mean]
+        columns = [c for c in SPLIT_COLUMNS.get(split, SPLIT_COLUMNS["val"]) if c[1] in rows[0].mean]
         lines += [f"**{split}** ({len(rows[0].frames)} frames, {rows[0].width}x{rows[0].height})", "",
                   "| Method | " + " | ".join(c[0] for c in columns) + " |", "|---|" + "---|" * len(columns)]
-        lines += [f"| {s.method} | " + " | ".join(_cell(s.mean.get(k), k) for _, k in columns) + " |" for s in rows]
+        lines += [f"| {s.method} | " + " | ".join(format_metric(s.mean.get(k), k) for _, k in columns) + " |"
+                  for s in rows]
         lines.append("")
     lines.append("PSNR in dB and SSIM: higher is better; LPIPS: lower is better.")
     if lpips_reason:

@@ -1,13 +1,17 @@
-"""Videos for people: MP4 previews (OpenCV's MPEG-4 Part 2 encoder, lossy)
-and lossless FFV1 in Matroska (exact frames, tested by a round trip). The
+"""Videos for people: MP4 previews (OpenCV's MPEG-4 Part 2 encoder, lossy),
+lossless FFV1 in Matroska (exact frames, tested by a round trip) and animated
+WebP for web pages (browsers play no MPEG-4 Part 2 and OpenCV's wheels carry
+no H.264 encoder; an animated WebP plays in an ``<img>`` everywhere). The
 pipeline itself reads the store's arrays, never these."""
 
+import io
 import struct
 import zlib
 from pathlib import Path
 
 import cv2
 import numpy as np
+from PIL import Image
 
 from pastel_core.errors import ArtifactError
 
@@ -22,6 +26,19 @@ def write_lossless_video(path: Path, frames_rgb: np.ndarray, fps: float = 10.0) 
     are padded by one black pixel (the encoder drops an odd last row or column)."""
     _write(path, frames_rgb, fps, "FFV1")
     _reproducible_mkv(path)
+
+
+def encode_animated_webp(frames_rgb: np.ndarray, fps: float = 10.0, quality: int = 80) -> bytes:
+    """``[L, H, W, 3]`` uint8 RGB frames as a looping animated WebP (lossy at ``quality``, Pillow's libwebp)."""
+    frames_rgb = np.asarray(frames_rgb)
+    if frames_rgb.ndim != 4 or frames_rgb.shape[-1] != 3 or frames_rgb.dtype != np.uint8 or not len(frames_rgb):
+        raise ArtifactError("<memory>", f"expected uint8 frames [L, H, W, 3], L >= 1, got {frames_rgb.dtype} "
+                                        f"{frames_rgb.shape}")
+    images = [Image.fromarray(np.ascontiguousarray(f)) for f in frames_rgb]
+    buf = io.BytesIO()
+    images[0].save(buf, format="WEBP", save_all=True, append_images=images[1:], duration=round(1000 / fps),
+                   loop=0, quality=quality, method=4)
+    return buf.getvalue()
 
 
 # Matroska (EBML) element IDs: the masters walked, the random UIDs FFmpeg writes, CRC-32.

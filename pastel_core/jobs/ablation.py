@@ -11,6 +11,7 @@ from typing import Any
 
 from pastel_core.artifacts.jobs import AblationRow, Metrics, SceneStatus
 from pastel_core.errors import ConfigError
+from pastel_core.evaluate.table import format_metric
 from pastel_core.jobs.dataset import LOWER_IS_BETTER
 from pastel_core.jobs.paper import ABLATION
 
@@ -58,12 +59,6 @@ def select_variants(groups: tuple[str, ...]) -> list[Variant]:
     return [v for v in VARIANTS if v.group in groups]
 
 
-def _cell(value: float | None, key: str) -> str:
-    if value is None:
-        return "n/a"
-    return f"{value:.3f}" if "ssim" in key or "lpips" in key else f"{value:.2f}"
-
-
 def _better(a: float, b: float, key: str) -> bool:
     return a < b if key in LOWER_IS_BETTER else a > b
 
@@ -107,8 +102,8 @@ def ablation_markdown(scene: str, rows: list[AblationRow]) -> str:
             if r.status is SceneStatus.FAILED:
                 cells = [f"failed: {r.error}"] + [""] * (len(header) - 2)
             else:
-                cells = [_cell(r.metrics.get(k), k) for k, _ in COLUMNS]
-                cells += [_cell(r.paper.get(k), k) for k in ("psnr", "ssim", "lpips")]
+                cells = [format_metric(r.metrics.get(k), k) for k, _ in COLUMNS]
+                cells += [format_metric(r.paper.get(k), k) for k in ("psnr", "ssim", "lpips")]
                 cells += [", ".join(r.reran) or "nothing (all cached)"]
             lines.append("| " + " | ".join([r.variant] + cells) + " |")
         lines.append("")

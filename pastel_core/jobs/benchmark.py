@@ -11,6 +11,7 @@ from pathlib import Path
 
 from pastel_core.artifacts.jobs import BenchmarkRecord, DatasetSummary, MetricComparison, Metrics
 from pastel_core.errors import ArtifactError
+from pastel_core.evaluate.table import format_metric
 from pastel_core.jobs.dataset import HEADLINE, LOWER_IS_BETTER
 from pastel_core.jobs.paper import PUBLISHED
 
@@ -70,13 +71,6 @@ def make_record(dataset: str, preset: str, params_json: dict, version: str, star
     )
 
 
-def _fmt(value: float | None, key: str, signed: bool = False) -> str:
-    if value is None:
-        return "n/a"
-    digits = 3 if "ssim" in key or "lpips" in key else 2
-    return f"{value:+.{digits}f}" if signed else f"{value:.{digits}f}"
-
-
 def benchmark_markdown(record: BenchmarkRecord, previous: BenchmarkRecord | None) -> str:
     s = record.summary
     lines = [f"# Benchmark {record.dataset} ({record.preset}), {record.started_at}", "",
@@ -94,9 +88,9 @@ def benchmark_markdown(record: BenchmarkRecord, previous: BenchmarkRecord | None
     for c in record.comparison:
         vs_paper = c.current - c.paper if c.current is not None and c.paper is not None else None
         flag = f"**REGRESSION** (tolerance {record.tolerance.get(c.metric, 0)})" if c.regression else ""
-        lines.append(f"| {c.metric} | {_fmt(c.current, c.metric)} | {_fmt(c.previous, c.metric)} | "
-                     f"{_fmt(c.change, c.metric, True)} | {_fmt(c.paper, c.metric)} | "
-                     f"{_fmt(vs_paper, c.metric, True)} | {flag} |")
+        lines.append(f"| {c.metric} | {format_metric(c.current, c.metric)} | {format_metric(c.previous, c.metric)} | "
+                     f"{format_metric(c.change, c.metric, True)} | {format_metric(c.paper, c.metric)} | "
+                     f"{format_metric(vs_paper, c.metric, True)} | {flag} |")
     if record.dataset not in PUBLISHED:
         lines += ["", f"The paper publishes no table for {record.dataset!r}."]
     return "\n".join(lines) + "\n"

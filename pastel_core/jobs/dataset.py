@@ -10,6 +10,7 @@ from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.jobs import DatasetSummary, Metrics, SceneOutcome, SceneStatus
 from pastel_core.artifacts.report import RunReport, StageStatus
 from pastel_core.errors import SceneError
+from pastel_core.evaluate.table import format_metric
 from pastel_core.scenes.casual import VIDEO_SUFFIXES
 from pastel_core.scenes.source import detect_kind
 
@@ -88,19 +89,13 @@ def mean_over_scenes(outcomes: list[SceneOutcome] | tuple[SceneOutcome, ...]) ->
     return out
 
 
-def _cell(value: float | None, key: str) -> str:
-    if value is None:
-        return "n/a"
-    return f"{value:.3f}" if "ssim" in key or "lpips" in key else f"{value:.2f}"
-
-
 def summary_rows(summary: DatasetSummary) -> list[dict[str, str]]:
     """The summary as table rows (Prefect's table artifact, the Markdown file, the terminal)."""
     rows = []
     for o in summary.scenes:
         row = {"scene": o.scene, "status": o.status.value, "time (s)": f"{o.seconds:.1f}",
                "cached stages": str(o.cached_stages)}
-        row.update({key: _cell(o.metrics.get(key), key) for key in HEADLINE})
+        row.update({key: format_metric(o.metrics.get(key), key) for key in HEADLINE})
         row["error"] = f"{o.failed_stage}: {o.error}" if o.failed_stage else (o.error or "")
         rows.append(row)
     return rows
@@ -115,7 +110,7 @@ def summary_markdown(summary: DatasetSummary) -> str:
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r[h].replace("|", "\\|") for h in header) + " |" for r in rows]
     if summary.scenes:
-        lines += ["| **mean** | | | | " + " | ".join(_cell(summary.mean_metrics.get(k), k) for k in HEADLINE)
+        lines += ["| **mean** | | | | " + " | ".join(format_metric(summary.mean_metrics.get(k), k) for k in HEADLINE)
                   + " | |"]
     return "\n".join(lines) + "\n"
 

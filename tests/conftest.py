@@ -77,3 +77,19 @@ def prefect_harness():
 
     with prefect_test_harness(server_startup_timeout=120):
         yield
+
+
+@pytest.fixture(scope="session")
+def tiny_cli_run(tiny_scene, tmp_path_factory) -> dict:
+    """``pastel run`` of the tiny scene as a user runs it (embedded server, $HOME empty), once per session.
+
+    Returns {"root", "out", "work", "home", "stdout"}; ``out`` is shared: copy it before changing it."""
+    from tests.flows.test_cli import _pastel
+
+    root = tmp_path_factory.mktemp("tiny-cli-run")
+    (root / "home").mkdir()
+    env = {"HOME": str(root / "home"), "PASTEL_HOME": str(root / "work")}
+    result = _pastel("run", tiny_scene, "--out", root / "a", env_extra=env, cwd=root)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return {"root": root, "out": root / "a", "work": root / "work", "home": root / "home", "env": env,
+            "stdout": result.stdout}

@@ -47,13 +47,16 @@ class Section:
 
 
 def _absent(run: RunFolder, *stages: str) -> str:
+    """Why a section that needs ``stages`` is empty."""
+    failed = next((s for s in run.report.stages if s.error), None)
     for stage in stages:
         record = next((s for s in run.report.stages if s.name == stage), None)
         if record is None:
-            return f"the {stage} stage did not run"
+            return f"the {stage} stage did not run" + (f": the {failed.name} stage failed: {failed.error}"
+                                                       if failed else "")
         if record.error:
             return f"the {stage} stage failed: {record.error}"
-    return "its files are not in the run's store (" + run.report.store_root + ")"
+    return f"its files are not in the run's store ({run.report.store_root})"
 
 
 def _spaced(count: int, most: int) -> list[int]:

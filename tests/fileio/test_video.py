@@ -48,3 +48,22 @@ def test_lossless_video_bytes_depend_only_on_the_frames(tmp_path):
     payload = data[info + 5:info + 5 + size]
     assert payload[:2] == bytes.fromhex("BF84")
     assert payload[2:6] == struct.pack("<I", zlib.crc32(payload[6:]))  # a valid CRC-32 over the new UID
+
+
+def test_animated_webp_keeps_every_frame_and_its_timing(tmp_path):
+    import io
+
+    from PIL import Image
+
+    from pastel_core.fileio.video import encode_animated_webp
+
+    ramp = np.linspace(0, 255, 5).round().astype(np.uint8)
+    frames = np.broadcast_to(ramp[:, None, None, None], (5, 24, 32, 3)).copy()  # one flat grey per frame
+    with Image.open(io.BytesIO(encode_animated_webp(frames, fps=20.0))) as movie:
+        assert movie.is_animated and movie.n_frames == 5 and movie.size == (32, 24)
+        for t in range(5):
+            movie.seek(t)
+            assert movie.info["duration"] == 50
+            assert abs(float(np.asarray(movie.convert("RGB")).mean()) - ramp[t]) < 3  # lossy, flat: near exact
+    with pytest.raises(ArtifactError, match="uint8 frames"):
+        encode_animated_webp(np.zeros((0, 4, 4, 3), np.uint8))

@@ -40,6 +40,10 @@ def test_second_night_compares_with_the_first(two_nights):
             assert c.change == pytest.approx(0.0) and not c.regression  # same code, same results (cached)
     text = (work / "out" / "benchmark.md").read_text()
     assert "| psnr |" in text and "18.54" in text and "Previous:" in text
+    page = (work / "out" / "report.html").read_text()
+    assert "Benchmark dycheck (smoke)" in page and ">18.54<" in page and "Previous record" in page
+    assert f'href="runs/{second.summary.scenes[0].scene}/report.html"' in page
+    assert (work / "out" / "runs" / "report.html").is_file()  # the dataset job's own page
 
 
 def test_regression_is_flagged_and_the_cli_exits_3(two_nights, tiny_scene, tmp_path):

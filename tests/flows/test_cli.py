@@ -32,27 +32,26 @@ def test_bad_path_is_one_clear_line(tmp_path):
     assert "nope" in result.stderr and "does not exist" in result.stderr
 
 
-def test_run_twice_then_inspect(tiny_scene, tmp_path):
+def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
     """Embedded server, Prefect home under the work folder, nothing in $HOME."""
-    home = tmp_path / "home"
-    home.mkdir()
-    work = tmp_path / "work"
-    env = {"HOME": str(home), "PASTEL_HOME": str(work)}
-    for name in ("a", "b"):
-        result = _pastel("run", tiny_scene, "--out", tmp_path / name, env_extra=env, cwd=tmp_path)
-        assert result.returncode == 0, result.stderr[-3000:]
-    assert "cached" in result.stdout and "| pastel |" in result.stdout  # the metric table
-    report = json.loads((tmp_path / "b" / "report.json").read_text())
+    root, home, work = tiny_cli_run["root"], tiny_cli_run["home"], tiny_cli_run["work"]
+    assert "| pastel |" in tiny_cli_run["stdout"]  # the metric table
+    assert tiny_cli_run["stdout"].strip().splitlines()[-1] == f"report: {root / 'a' / 'report.html'}"
+    result = _pastel("run", tiny_scene, "--out", root / "b", env_extra=tiny_cli_run["env"], cwd=root)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "cached" in result.stdout
+    report = json.loads((root / "b" / "report.json").read_text())
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
     assert (work / "prefect" / "prefect.db").exists()
     assert (work / "store" / "prefect" / "results").is_dir()
     assert (work / "cache" / "numba").is_dir()  # compiled kernels
     assert not any(home.iterdir()), sorted(home.rglob("*"))
-    result = _pastel("inspect", tmp_path / "b", "--json", cwd=tmp_path)
+    result = _pastel("inspect", root / "b", "--json", cwd=root)
     assert result.returncode == 0, result.stderr
     payload = json.loads(result.stdout)
     assert payload["kind"] == "run"
     assert payload["manifests"]["ingest"]["stats"]["num_train"] > 0
+    assert payload["manifests"]["evaluate"]["protocol"] == "dycheck"
 
 
 def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, tmp_path):

@@ -53,6 +53,12 @@ def test_failing_scene_is_reported_and_the_others_finish(first_job):
     text = (work / "out" / "summary.md").read_text()
     assert "2 of 3 scenes completed" in text and "| c-broken | failed |" in text and "ingest: SceneError" in text
     assert json.loads((work / "out" / "summary.json").read_text())["scenes"][2]["failed_stage"] == "ingest"
+    page = (work / "out" / "report.html").read_text()
+    assert 'href="a-tiny0/report.html"' in page and 'src="b-tiny1/report_files/thumbnail.png"' in page
+    assert "c-broken/report.html" in page and "training depth is missing" in page  # its page says why
+    for name in ("a-tiny0", "b-tiny1", "c-broken"):
+        assert (work / "out" / name / "report.html").is_file()
+    assert (work / "out" / "b-tiny1" / "report_files" / "thumbnail.png").is_file()
 
 
 def test_heavy_stages_never_overlap(first_job):

@@ -85,3 +85,5 @@ def test_failed_stage_writes_a_report(run_flow, tiny_scene_copy):
     assert report["status"] == "failed"
     assert report["stages"][0]["status"] == "failed"
     assert "0_00001.json" in report["stages"][0]["error"]
+    page = (tiny_scene_copy.parent / "bad" / "report.html").read_text()
+    assert "Not available: the ingest stage failed: SceneError" in page and "0_00001.json" in page

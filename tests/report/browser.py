@@ -19,7 +19,8 @@ _CHECK_MEDIA = """() => ({
   videos: [...document.querySelectorAll('video')].map(v => ({src: v.currentSrc, ok: v.readyState >= 2 && !v.error})),
   metrics: [...document.querySelectorAll('[data-metric]')].map(e => ({
       key: e.dataset.metric, value: e.dataset.value, shown: e.textContent.trim(),
-      method: e.closest('tr') ? e.closest('tr').dataset.method || null : null,
+      method: e.closest('tr') ? e.closest('tr').dataset.method ?? null : null,
+      scene: e.closest('tr') ? e.closest('tr').dataset.scene ?? null : null,
       split: e.closest('table') ? e.closest('table').dataset.split || null : null,
       headline: !!e.closest('#headline')})),
   links: [...document.querySelectorAll('a[href]')].map(a => a.getAttribute('href')),

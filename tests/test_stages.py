@@ -66,3 +66,16 @@ def test_every_file_a_stage_imports_is_in_its_code_version():
         covered = {p.resolve() for entry in stages.STAGES[stage].packages for p in stages._sources(entry)}
         missing = sorted(str(p.relative_to(root)) for p in used - covered)
         assert not missing, f"stage {stage} imports files outside its code version: {missing}"
+
+
+def test_each_stage_manifest_model_is_what_its_task_returns():
+    """``stages/<stage>.json`` is read back (inspect, report.html) with the model its task returns."""
+    import importlib
+    import typing
+
+    from pastel_core.artifacts.manifests import STAGE_MANIFESTS
+
+    assert set(STAGE_MANIFESTS) == set(stages.STAGES)
+    for name, model in STAGE_MANIFESTS.items():
+        task = getattr(importlib.import_module(f"tasks.{name}"), name)
+        assert typing.get_type_hints(task.fn)["return"] is model, name

@@ -69,7 +69,7 @@ def _input_section(run: RunFolder, media: MediaFolder) -> Section:
     rgb = run.array(train.rgb) if train and train.rgb else None
     if rgb is None:
         return Section(missing=_absent(run, "ingest"))
-    size = display_size(train.height, train.width, max_width=240)
+    size = display_size(train.height, train.width, min_height=72, max_width=160)
     section = Section(facts={"frames": f"{train.num_frames} train, " + ", ".join(
         f"{s.num_frames} {name}" for name, s in scene.splits.items() if name != "train"),
         "size": f"{train.width}x{train.height} px (factor {scene.factor})", "fps": f"{scene.fps:g}",

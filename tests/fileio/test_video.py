@@ -63,7 +63,8 @@ def test_animated_webp_keeps_every_frame_and_its_timing(tmp_path):
         assert movie.is_animated and movie.n_frames == 5 and movie.size == (32, 24)
         for t in range(5):
             movie.seek(t)
+            shown = np.asarray(movie.convert("RGB"))
             assert movie.info["duration"] == 50
-            assert abs(float(np.asarray(movie.convert("RGB")).mean()) - ramp[t]) < 3  # lossy, flat: near exact
+            assert abs(float(shown.mean()) - ramp[t]) < 3  # lossy, flat: near exact
     with pytest.raises(ArtifactError, match="uint8 frames"):
         encode_animated_webp(np.zeros((0, 4, 4, 3), np.uint8))

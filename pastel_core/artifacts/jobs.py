@@ -60,6 +60,11 @@ class MetricComparison(BaseModel):
     change: float | None = Field(None, description="current - previous, in the metric's units.")
     regression: bool = Field(False, description="Worse than previous by more than the tolerance.")
 
+    @property
+    def vs_paper(self) -> float | None:
+        """current - paper, in the metric's units (None when either is missing)."""
+        return None if self.current is None or self.paper is None else self.current - self.paper
+
 
 class BenchmarkRecord(BaseModel):
     """``history/<dataset>/<timestamp>.json``: one benchmark night."""

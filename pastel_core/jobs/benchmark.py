@@ -86,11 +86,10 @@ def benchmark_markdown(record: BenchmarkRecord, previous: BenchmarkRecord | None
         lines.append(f"**Failed scenes:** {', '.join(f'{o.scene} ({o.error})' for o in s.failed)}.")
     lines += ["", "| metric | tonight | previous | change | paper | vs paper | flag |", "|---|---|---|---|---|---|---|"]
     for c in record.comparison:
-        vs_paper = c.current - c.paper if c.current is not None and c.paper is not None else None
         flag = f"**REGRESSION** (tolerance {record.tolerance.get(c.metric, 0)})" if c.regression else ""
         lines.append(f"| {c.metric} | {format_metric(c.current, c.metric)} | {format_metric(c.previous, c.metric)} | "
                      f"{format_metric(c.change, c.metric, True)} | {format_metric(c.paper, c.metric)} | "
-                     f"{format_metric(vs_paper, c.metric, True)} | {flag} |")
+                     f"{format_metric(c.vs_paper, c.metric, True)} | {flag} |")
     if record.dataset not in PUBLISHED:
         lines += ["", f"The paper publishes no table for {record.dataset!r}."]
     return "\n".join(lines) + "\n"

@@ -32,13 +32,12 @@ def _scene_row(o: SceneOutcome, page_dir: Path) -> dict:
 def _comparison(record: BenchmarkRecord) -> list[dict]:
     rows = []
     for c in record.comparison:
-        vs_paper = c.current - c.paper if c.current is not None and c.paper is not None else None
-        better = None if vs_paper is None else (vs_paper < 0) == (c.metric in LOWER_IS_BETTER)
+        better = None if c.vs_paper is None else (c.vs_paper < 0) == (c.metric in LOWER_IS_BETTER)
         rows.append({"metric": c.metric, "current": _metric({c.metric: c.current}, c.metric),
                      "previous": format_metric(c.previous, c.metric),
                      "change": format_metric(c.change, c.metric, signed=True),
                      "paper": format_metric(c.paper, c.metric),
-                     "vs_paper": format_metric(vs_paper, c.metric, signed=True),
+                     "vs_paper": format_metric(c.vs_paper, c.metric, signed=True),
                      "vs_paper_class": "" if better is None else "good" if better else "bad",
                      "regression": f"regression (tolerance {record.tolerance.get(c.metric, 0)})"
                                    if c.regression else ""})

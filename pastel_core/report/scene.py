@@ -166,7 +166,8 @@ def _evaluation(run: RunFolder, media: MediaFolder) -> tuple[Section, list[dict]
     scene = run.manifest("estimate", SceneArtifact)
     if scores is None or scene is None:
         return Section(missing=_absent(run, "evaluate")), [], {}
-    section = Section()
+    section = Section(missing=None if scores.splits else "the scene has no evaluation views (no val or beyond "
+                                                         "split with images)")
     for score in scores.splits:
         if score.method == scores.primary:
             section.rows.append({"split": score.split, "method": score.method,

@@ -78,3 +78,5 @@ def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
     estimated = json.loads((tmp_path / "out" / "stages" / "estimate.json").read_text())["estimated"]
     assert set(estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"}
     assert (tmp_path / "out" / "figures" / "trajectory-panorama.png").stat().st_size > 1000
+    page = (tmp_path / "out" / "report.html").read_text()  # a video has no views to score: the page says so
+    assert "no evaluation views" in page and "poses: " in page and "trajectory-0.webp" in page

@@ -188,8 +188,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     """Rebuild report.html from what a run or a dataset job wrote (nothing is recomputed)."""
     from pastel_core.artifacts.jobs import DatasetSummary
     from pastel_core.errors import ArtifactError
+    from pastel_core.fileio.dycheck import read_model
     from pastel_core.report.dataset import write_dataset_report
-    from pastel_core.report.load import read_model
     from pastel_core.report.scene import write_scene_report
 
     folder = args.path.resolve()

@@ -30,14 +30,21 @@ def format_metric(value: float | None, key: str, signed: bool = False) -> str:
     return f"{value:+.{digits}f}" if signed else f"{value:.{digits}f}"
 
 
+def split_tables(scores) -> list[tuple[str, list[SplitScore], list[tuple[str, str]]]]:
+    """Per split, in first-seen order: (split, its scores in method order, the columns its means have)."""
+    out = []
+    for split in dict.fromkeys(s.split for s in scores):
+        rows = [s for s in scores if s.split == split]
+        out.append((split, rows, [c for c in SPLIT_COLUMNS.get(split, SPLIT_COLUMNS["val"]) if c[1] in rows[0].mean]))
+    return out
+
+
 def metric_table(scene: str, protocol: Protocol, scores: list[SplitScore], lpips_reason: str | None) -> str:
     """One table per split, one row per method, columns as in the paper's Table 1."""
     lines = [f"### {scene}: protocol `{protocol.name}` ({protocol.description})", ""]
     if not scores:
         return "\n".join(lines + ["No evaluation views: the scene has no val or beyond split with images."])
-    for split in dict.fromkeys(s.split for s in scores):
-        rows = [s for s in scores if s.split == split]
-        columns = [c for c in SPLIT_COLUMNS.get(split, SPLIT_COLUMNS["val"]) if c[1] in rows[0].mean]
+    for split, rows, columns in split_tables(scores):
         lines += [f"**{split}** ({len(rows[0].frames)} frames, {rows[0].width}x{rows[0].height})", "",
                   "| Method | " + " | ".join(c[0] for c in columns) + " |", "|---|" + "---|" * len(columns)]
         lines += [f"| {s.method} | " + " | ".join(format_metric(s.mean.get(k), k) for _, k in columns) + " |"

@@ -1,30 +1,19 @@
 """A run folder as the report reads it: ``report.json``, each stage's validated manifest, the store."""
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel
 
 from pastel_core.artifacts.manifests import STAGE_MANIFESTS
-from pastel_core.artifacts.models import ArtifactRef
+from pastel_core.artifacts.models import ArtifactRef, SceneArtifact
 from pastel_core.artifacts.report import RunReport
-from pastel_core.errors import ArtifactError
+from pastel_core.fileio.dycheck import read_model
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 
 M = TypeVar("M", bound=BaseModel)
-
-
-def read_model(path: Path, model: type[M]) -> M:
-    """A JSON file validated as ``model``; ArtifactError naming the file otherwise."""
-    try:
-        return model.model_validate_json(Path(path).read_bytes())
-    except FileNotFoundError:
-        raise ArtifactError(path, f"missing: expected the {model.__name__} JSON of a pastel run") from None
-    except (ValidationError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ArtifactError(path, f"not a valid {model.__name__}: {str(exc).splitlines()[0]}") from exc
 
 
 @dataclass(frozen=True)
@@ -40,6 +29,11 @@ class RunFolder:
         found = self.manifests.get(stage)
         return found if isinstance(found, model) else None
 
+    @property
+    def scene(self) -> SceneArtifact | None:
+        """The scene as the estimate stage completed it, else as ingested (None: ingest failed)."""
+        return self.manifest("estimate", SceneArtifact) or self.manifest("ingest", SceneArtifact)
+
     def array(self, ref: ArtifactRef) -> np.ndarray | None:
         """A store array, or None when the store or the file is gone (the page then says so)."""
         if self.store is None or not self.store.is_intact(ref):
@@ -53,9 +47,8 @@ class RunFolder:
         return self.store.path_of(ref)
 
     def relative(self, path: Path) -> str | None:
-        """``path`` relative to the run folder (POSIX) when it exists, else None."""
-        path = self.root / path
-        return path.relative_to(self.root).as_posix() if path.is_file() else None
+        """``path`` (relative to the run folder) as a POSIX link when the file exists, else None."""
+        return path.as_posix() if (self.root / path).is_file() else None
 
 
 def load_run(run_dir: Path) -> RunFolder:

@@ -19,7 +19,8 @@ from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
-from pastel_core.evaluate.table import SPLIT_COLUMNS, format_metric, metric_order
+from pastel_core.evaluate.table import format_metric, metric_order, split_tables
+from pastel_core.fileio.images import read_png
 from pastel_core.fileio.video import read_video
 from pastel_core.report.load import RunFolder, load_run
 from pastel_core.report.media import MediaFolder, display_size, for_display, side_by_side
@@ -64,7 +65,7 @@ def _spaced(count: int, most: int) -> list[int]:
 
 
 def _input_section(run: RunFolder, media: MediaFolder) -> Section:
-    scene = run.manifest("estimate", SceneArtifact) or run.manifest("ingest", SceneArtifact)
+    scene = run.scene
     train = scene.splits["train"] if scene else None
     rgb = run.array(train.rgb) if train and train.rgb else None
     if rgb is None:
@@ -112,17 +113,16 @@ def _trajectory_section(run: RunFolder, media: MediaFolder) -> Section:
     rendered = run.manifest("render", RenderArtifact)
     if plan is None or expanded is None:
         return Section(missing=_absent(run, "trajectory", "expand"))
-    fps = (run.manifest("estimate", SceneArtifact) or run.manifest("ingest", SceneArtifact)).fps
+    fps = run.scene.fps
     section = Section()
     for record, warped in zip(plan.trajectories, expanded.trajectories, strict=True):
         panels, labels = [run.array(warped.rgb)], ["warped"]
         if refined is not None:
             panels.append(run.array(refined.trajectories[record.index].rgb))
             labels.append(f"prior ({refined.backend})")
-        if rendered is not None and run.file(rendered.trajectory_videos[record.index]):
-            video = read_video(run.file(rendered.trajectory_videos[record.index]), record.height_px,
-                               record.width_px)
-            panels.append(video)
+        video = run.file(rendered.trajectory_videos[record.index]) if rendered is not None else None
+        if video is not None:
+            panels.append(read_video(video, record.height_px, record.width_px))
             labels.append("rendered 4D scene")
         if any(p is None for p in panels):
             return Section(missing=_absent(run, "expand", "prior"))
@@ -173,9 +173,7 @@ def _evaluation(run: RunFolder, media: MediaFolder) -> tuple[Section, list[dict]
             section.rows.append({"split": score.split, "method": score.method,
                                  "frames": _validation_rows(run, media, score, scene)})
     tables = []
-    for split in dict.fromkeys(s.split for s in scores.splits):
-        rows = [s for s in scores.splits if s.split == split]
-        columns = [c for c in SPLIT_COLUMNS.get(split, SPLIT_COLUMNS["val"]) if c[1] in rows[0].mean]
+    for split, rows, columns in split_tables(scores.splits):
         tables.append({"split": split, "columns": [label for label, _ in columns],
                        "caption": f"{split}: {len(rows[0].frames)} frames, {rows[0].width}x{rows[0].height} px",
                        "rows": [{"method": s.method, "primary": s.method == scores.primary,
@@ -212,11 +210,9 @@ def _optimisation_section(run: RunFolder) -> Section:
 
 def _thumbnail(run: RunFolder, media: MediaFolder) -> str | None:
     """``report_files/thumbnail.png`` for the dataset page: the panorama figure, else the first input frame."""
-    scene = run.manifest("estimate", SceneArtifact) or run.manifest("ingest", SceneArtifact)
+    scene = run.scene
     figure = run.root / "figures" / "trajectory-panorama.png"
     if figure.is_file():
-        from pastel_core.fileio.images import read_png
-
         image = read_png(figure)[..., :3]
     elif scene is not None and scene.splits["train"].rgb is not None and (rgb := run.array(
             scene.splits["train"].rgb)) is not None:

@@ -13,6 +13,7 @@ from typing import Any
 
 from prefect import Task, get_run_logger
 from prefect.artifacts import create_link_artifact
+from prefect.transactions import CommitMode, transaction
 from pydantic import BaseModel
 
 import pastel_core
@@ -96,15 +97,28 @@ class StageRunner:
             return self._run_task_unlocked(stage, task, args)
 
     def _run_task_unlocked(self, stage: str, task: Task, args: tuple) -> tuple[Any, bool]:
-        state = bind_to_store(task, stage, self.store_spec)(*args, return_state=True)
+        state = self._call(stage, task, args, refresh=False)
         cache_hit = state.name == "Cached"
         manifest = state.result()
         if cache_hit and not all(self.store.is_intact(r) for r in _refs(manifest)):
             get_run_logger().warning("stage %s: cached result points to missing or altered files; re-running", stage)
-            state = bind_to_store(task, stage, self.store_spec, refresh=True)(*args, return_state=True)
+            state = self._call(stage, task, args, refresh=True)
             cache_hit = False
             manifest = state.result()
         return manifest, cache_hit
+
+    def _call(self, stage: str, task: Task, args: tuple, refresh: bool) -> Any:
+        """The stage task's final state, its cache record written before this returns.
+
+        Prefect runs every task in a transaction, and a transaction nested in another (a dataset job's
+        scene task holds one around its whole subflow) commits, i.e. writes its cache record, only when
+        the outermost one does, at the end of the scene. Until then a run sharing the store that waited
+        for this stage's lock would find no record and compute it again, and a job killed mid-scene would
+        lose every stage it completed. The enclosing EAGER transaction (no key, no record of its own)
+        makes the stage's transaction inherit eager commits.
+        """
+        with transaction(commit_mode=CommitMode.EAGER):
+            return bind_to_store(task, stage, self.store_spec, refresh=refresh)(*args, return_state=True)
 
     def _copy_figures(self, stage: str, manifest: BaseModel) -> None:
         """The stage's PNG figures, copied into ``OUT/figures/<stage>-<name>.png``."""

@@ -29,7 +29,8 @@ def test_a_run_and_a_dataset_job_on_one_store_compute_each_stage_once(tiny_scene
     reports = [json.loads((tmp_path / "run" / "report.json").read_text()),
                json.loads((tmp_path / "job" / tiny_scene.name / "report.json").read_text())]
     computed = {s: sum(not st["cache_hit"] for r in reports for st in r["stages"] if st["name"] == s) for s in ORDER}
-    assert computed == dict.fromkeys(ORDER, 1), computed  # no stage computed twice, none skipped
+    # no stage computed twice, none skipped (tests/flows/test_runner.py: the job's records are committed eagerly)
+    assert computed == dict.fromkeys(ORDER, 1), (computed, run_err[-1500:], job.stderr[-1500:])
     assert run_outputs(tmp_path / "run") == run_outputs(tmp_path / "job" / tiny_scene.name)
     for obj in (store / "objects").rglob("*.*"):
         assert sha256_file(obj) == obj.name.split(".")[0], obj

@@ -9,7 +9,7 @@
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--layout kubric4d, nsff, video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
-    pastel bench {synth,panorama,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON on stdout)
+    pastel bench {synth,panorama,coverage,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
 (repeatable; ``pastel run --help`` lists every key). Prefect is configured (offline, quiet, embedded
@@ -21,7 +21,7 @@ import argparse
 import sys
 from pathlib import Path
 
-BENCHES = ("synth", "panorama", "warp", "prior", "raster", "pipeline", "estimate", "reliability")
+BENCHES = ("synth", "panorama", "coverage", "warp", "prior", "raster", "pipeline", "estimate", "reliability")
 
 
 def _params_epilog() -> str:
@@ -154,7 +154,9 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks; print JSON")
     p.add_argument("name", choices=BENCHES)
     p.add_argument("--json", action="store_true", help="print JSON (always on; kept for symmetry)")
-    p.add_argument("--presets", nargs="+", default=["tiny", "demo", "bench"], help="synth: presets to time")
+    p.add_argument("--presets", nargs="+", default=None, help="synth: presets to time (default: tiny demo bench); "
+                                                              "coverage: presets measured (default: tiny demo)")
+    p.add_argument("--seeds", type=int, default=5, help="coverage: seeds 0..N-1 of each preset (default 5)")
     p.add_argument("--scene", type=Path, default=None, help="the scene to run on (default: generated)")
     p.add_argument("--work", type=Path, default=None, help="pipeline, reliability: work folder (default: a "
                                                            "temporary one)")

@@ -228,6 +228,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.name == "panorama":
         from bench.panorama import bench_panorama as run
         result = run(args.scene)
+    elif args.name == "coverage":
+        from bench.coverage import bench_coverage
+        result = bench_coverage(args.presets or ["tiny", "demo"], args.seeds)
     elif args.name == "raster":
         from bench.raster import bench_raster
         result = bench_raster()
@@ -248,7 +251,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         result = bench_pipeline(args.scene, args.work)
     else:
         from bench.synth import bench_synth
-        result = bench_synth(args.presets)
+        result = bench_synth(args.presets or ["tiny", "demo", "bench"])
     print(json.dumps(result, indent=2))
     return 0
 

@@ -3,7 +3,15 @@ views add beyond what the input frames saw, and how much trajectories overlap.
 
 The scene proxy is the panorama itself on a coarse ``[W/2, W]`` grid: each
 coarse pixel's direction at the mean observed distance to P^c, or at the
-median distance where no frame observed it (a sphere). A camera sees a proxy
+median distance where no frame observed it (a sphere). Gaps of one coarse
+pixel between observed ones are sampling gaps, not unseen content, and count
+as observed (a 3 x 3 morphological closing, wrapping in longitude; a filled
+pixel takes its observed neighbours' mean distance): the frames' points land
+on the panorama sparsely where the frames are coarse or the surface lies far
+from the camera relative to P^c (the 12-frame 32 x 24 test scene's points
+fill 17% of the sphere at 256 x 128 and 32% once closed; the demo scenes' 44%
+and 51%), and without the closing a random move that sweeps over the holes
+"adds" coverage that no novel view would see anew. A camera sees a proxy
 point when it projects inside the image, in front of the camera, and within
 10% of the nearest proxy depth in its cell of a raster whose cells span two
 proxy pixels (occlusion; finer cells would let far points through the gaps
@@ -17,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from jaxtyping import Bool, Float
+from scipy import ndimage
 from torch import Tensor
 
 from pastel_core.artifacts.trajectory import CoverageReport
@@ -50,11 +59,26 @@ def coverage_proxy(
     dist = torch.from_numpy(distance_m.reshape(-1).astype(np.float64))
     n_obs = torch.zeros(height * width, dtype=_F64).index_add_(0, cell[seen], torch.ones(int(seen.sum()), dtype=_F64))
     sum_d = torch.zeros(height * width, dtype=_F64).index_add_(0, cell[seen], dist[seen])
-    observed = n_obs > 0
+    n_obs, sum_d, observed = _close_gaps(n_obs.reshape(height, width), sum_d.reshape(height, width))
     radius = torch.where(observed, sum_d / n_obs.clamp_min(1), torch.tensor(median_distance_m, dtype=_F64))
     points_in_pano = pixel_center_directions(width, height).reshape(-1, 3) * radius[:, None]
     return CoverageProxy(transform_points(world_from_pano, points_in_pano), observed,
                          pixel_solid_angles(width, height).reshape(-1), width, height)
+
+
+def _close_gaps(n_obs: Float[Tensor, "H W"], sum_d: Float[Tensor, "H W"]) -> tuple[Tensor, Tensor, Tensor]:
+    """(point counts, distance sums, observed) per coarse pixel, flattened, after the 3 x 3 closing of the
+    observed mask (columns wrap around, rows clamp at the poles); a pixel the closing fills gets the sums of
+    its 3 x 3 neighbourhood, so its distance is its observed neighbours' mean."""
+    modes = ("nearest", "wrap")
+    seen = n_obs.numpy() > 0
+    closed = ndimage.minimum_filter(ndimage.maximum_filter(seen, size=3, mode=modes), size=3, mode=modes) | seen
+    filled = torch.from_numpy(closed & ~seen)
+    n_near = torch.from_numpy(ndimage.uniform_filter(n_obs.numpy(), size=3, mode=modes) * 9)
+    d_near = torch.from_numpy(ndimage.uniform_filter(sum_d.numpy(), size=3, mode=modes) * 9)
+    n_obs = torch.where(filled, n_near, n_obs)
+    sum_d = torch.where(filled, d_near, sum_d)
+    return n_obs.reshape(-1), sum_d.reshape(-1), torch.from_numpy(closed).reshape(-1)
 
 
 def seen_by_cameras(

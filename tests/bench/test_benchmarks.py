@@ -1,6 +1,7 @@
 """The benchmarks run and report what they claim (on tiny inputs; the real
 runs are ``pastel bench ...``)."""
 
+from bench.coverage import scene_coverage
 from bench.panorama import bench_panorama
 from bench.prior import bench_prior
 from bench.raster import bench_raster
@@ -55,3 +56,13 @@ def test_bench_estimate_on_the_tiny_scene(tiny_scene):
     assert out["frames"] == 12 and 0 <= out["masks"]["iou_true_poses"] <= 1
     assert out["poses"]["registered"] >= 8 and out["poses"]["ate_fraction"] >= 0  # 64x48 upsampled x8 for SIFT
     assert out["depth"]["abs_rel_static"] >= 0 and set(out["meets"]) == {"ate", "depth", "mask_iou"}
+
+
+def test_the_planner_adds_more_coverage_than_both_baselines_on_the_tiny_scene(tiny_scene, tmp_path):
+    """Issue 3's claim on the test scene (``pastel bench coverage`` measures it on the demo scenes too)."""
+    row = scene_coverage(tiny_scene, tmp_path / "store")
+    new = row["new_fraction"]
+    assert set(new) == {"panorama", "linear", "cartesian-topk"}
+    assert all(0 < v <= 1 - row["observed_fraction"] + 1e-9 for v in new.values())
+    assert row["panorama_margin"] == new["panorama"] - max(new["linear"], new["cartesian-topk"])
+    assert row["panorama_wins"], new

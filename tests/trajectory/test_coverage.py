@@ -55,3 +55,24 @@ def test_occluded_points_are_not_seen():
     # Without the occlusion test both hemispheres would be "seen" about equally; sampling gaps at the
     # limb let a few far-side points through.
     assert (x > 0).sum() < 0.25 * (x < 0).sum()
+
+
+def test_one_pixel_gaps_count_as_observed_at_their_neighbours_distance():
+    """Closing of the observed mask on a 32 x 16 proxy (the fine panorama at the same size): a hole inside an
+    observed block and a column gap across the longitude seam are filled; a wide unobserved band is not."""
+    W, H = 32, 16
+    dist = np.zeros((H, W), np.float32)
+    dist[4:12, 8:16] = 3.0
+    dist[7, 11] = 0.0  # a hole of one pixel
+    dist[4:12, 29:32] = 4.0
+    dist[4:12, 1:3] = 4.0  # column 0 is a gap across the seam
+    count = (dist > 0).astype(np.uint16)
+    pano_T = pano_from_world(torch.zeros(3, dtype=F64), UP, torch.tensor([1.0, 0.0, 0.0], dtype=F64))
+    proxy = coverage_proxy(dist, count, se3_inverse(pano_T), 2.0, W)
+    observed = proxy.observed.reshape(H, W)
+    radius = proxy.points_in_world.norm(dim=-1).reshape(H, W)
+    assert observed[7, 11] and float(radius[7, 11]) == pytest.approx(3.0)
+    assert observed[4:12, 0].all() and torch.allclose(radius[4:12, 0], torch.tensor(4.0, dtype=F64))
+    assert not observed[:, 17:28].any() and torch.allclose(radius[:, 17:28], torch.tensor(2.0, dtype=F64))
+    assert not observed[:4].any() and not observed[12:].any()  # closing never grows a region
+    assert int(observed.sum()) == 8 * 8 + 8 * 6

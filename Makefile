@@ -4,10 +4,10 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.pastel-installed
 
-.PHONY: demo test lint install system-deps bench clean
+.PHONY: demo test test-e2e test-gpu lint install system-deps bench clean
 
 # torch first, exactly pinned: it resolves to the local CPU wheel; an open range
-# would pull a multi-GB CUDA build (shared/notes/dependencies.md sec. 3).
+# would pull a multi-GB CUDA build.
 $(STAMP): pyproject.toml requirements/torch.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet -r requirements/torch.txt
@@ -22,8 +22,28 @@ system-deps:
 demo: install
 	$(BIN)/pastel demo
 
+# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 10 min on 2 cores).
 test: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not e2e" --durations=15
+
+# The long tier: whole pipelines at the default preset, dataset jobs on every runner, the crash matrix, the
+# deployment worker, the real videos, ablations and benchmark nights (about 35 min on 2 cores).
+test-e2e: install
+	$(BIN)/python -m pytest -q -m e2e --durations=15
+
+# On a CUDA machine (docs/testing.md): torch's CUDA build of the same version, gsplat compiled against it
+# (the gpu extra), then the tests marked gpu; it stops at once when there is no CUDA device or no gsplat.
+GPU_TORCH_INDEX ?= https://download.pytorch.org/whl/cu130
+GPU_STAMP := $(VENV)/.pastel-gpu-installed
+
+$(GPU_STAMP): $(STAMP)
+	$(BIN)/pip install --quiet --force-reinstall --no-deps --index-url $(GPU_TORCH_INDEX) -r requirements/torch.txt
+	$(BIN)/pip install --quiet --no-build-isolation -e '.[dev,gpu]'
+	touch $(GPU_STAMP)
+
+test-gpu: $(GPU_STAMP) system-deps
+	$(BIN)/python -c "import torch, gsplat; assert torch.cuda.is_available(), 'torch sees no CUDA device'"
+	$(BIN)/python -m pytest -q -m gpu -rs --durations=15
 
 lint: install
 	$(BIN)/ruff check pastel_core tasks flows bench tests

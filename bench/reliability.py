@@ -10,8 +10,9 @@ several trials per stage; after each kill:
 
 A stage's window is measured on an uninterrupted run (when each stage's manifest appears), after a first
 one that compiles the Numba kernels and must give the same outputs; a trial waits for the previous stage's
-manifest, then sleeps a random fraction of the window. Prints JSON; CI runs a
-sample of it (tests/reliability/test_crash_matrix.py).
+manifest, then sleeps a random fraction of the window, and a kill that finds its stage already finished is
+tried again at half the fraction, so that every kill lands in the stage it aims at. Prints JSON; the test
+suite runs a sample of it (tests/reliability/test_crash_matrix.py).
 """
 
 import json
@@ -26,10 +27,11 @@ from pathlib import Path
 
 import cv2
 
+from flows.environment import child_environment
 from pastel_core.fileio.store import sha256_file
 from pastel_core.stages import STAGES
 
-ORDER = ("ingest", "estimate", "panorama", "trajectory", "expand", "prior", "fit", "refine", "render", "evaluate")
+ORDER = tuple(STAGES)
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -41,9 +43,7 @@ def _command(scene: Path, out: Path, work: Path) -> list[str]:
 def _env(root: Path) -> dict[str, str]:
     """The user's environment, less Prefect's settings; one Numba cache for every run of the matrix (the
     kernels compile once, and a kill during a compile must not break the next run)."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "NUMBA_CACHE_DIR"))}
-    env["NUMBA_CACHE_DIR"] = str(root / "numba-cache")
-    return env
+    return child_environment(NUMBA_CACHE_DIR=str(root / "numba-cache"))
 
 
 def run_outputs(run: Path) -> dict:
@@ -116,9 +116,8 @@ def reference_run(scene: Path, root: Path, name: str = "reference", timeout: flo
     return {"outputs": run_outputs(out), "windows": windows}
 
 
-def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference: dict,
-                timeout: float = 900) -> dict:
-    """Kill a run ``fraction`` of the way into ``stage``'s window, check, resume, compare."""
+def _killed_run(scene: Path, root: Path, stage: str, fraction: float, reference: dict, timeout: float) -> dict:
+    """Start a run, kill its process group ``fraction`` of the way into ``stage``'s window; what it left."""
     name = f"{stage}-{fraction:.3f}"
     out, work = root / name / "out", root / name / "work"
     index = ORDER.index(stage)
@@ -135,13 +134,29 @@ def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference:
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
     finished = [s for s in ORDER if (out / "stages" / f"{s}.json").exists()]
-    killed_in = ORDER[len(finished)] if len(finished) < len(ORDER) else "after the last stage"
+    return {"out": out, "work": work, "killed_by_signal": proc.returncode == -signal.SIGKILL, "finished": finished,
+            "killed_in": ORDER[len(finished)] if len(finished) < len(ORDER) else "after the last stage"}
+
+
+def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference: dict,
+                timeout: float = 900, attempts: int = 4) -> dict:
+    """Kill a run ``fraction`` of the way into ``stage``'s window, check, resume, compare.
+
+    A kill must land in the stage it aims at: when the stage ran faster than in the reference run and had
+    finished (the machine is shared, timings move), the kill is tried again on a fresh run at half the
+    fraction, up to ``attempts`` times; ``attempts`` in the result says how many it took."""
+    for attempt in range(attempts):
+        killed = _killed_run(scene, root, stage, fraction / 2 ** attempt, reference, timeout)
+        if killed["killed_in"] == stage:
+            break
+    out, work, finished = killed["out"], killed["work"], killed["finished"]
     partial = partial_files(work, out)
 
     resumed = subprocess.run(_command(scene, out, work), cwd=REPO, env=_env(root), capture_output=True, text=True,
                              timeout=timeout)
-    result = {"stage": stage, "fraction": round(fraction, 3), "killed_in": killed_in,
-              "killed_by_signal": proc.returncode == -signal.SIGKILL, "finished_before_kill": finished,
+    result = {"stage": stage, "fraction": round(fraction / 2 ** attempt, 3), "attempts": attempt + 1,
+              "killed_in": killed["killed_in"], "landed": killed["killed_in"] == stage,
+              "killed_by_signal": killed["killed_by_signal"], "finished_before_kill": finished,
               "partial_files": partial, "resumed": resumed.returncode == 0}
     if resumed.returncode != 0:
         result["error"] = resumed.stderr.strip().splitlines()[-1:] or ["(no output)"]
@@ -168,6 +183,7 @@ def crash_matrix(scene: Path, root: Path, stages: tuple[str, ...] = ORDER, trial
     survived = [r for r in results if r["resumed"] and r.get("identical") and not r["partial_files"]
                 and r.get("reused_exactly_the_finished")]
     return {"scene": str(scene), "trials": len(results), "survived": len(survived),
+            "landed": sum(r["landed"] for r in results),
             "uninterrupted_runs_identical": warmup["outputs"] == reference["outputs"],
             "stage_windows_s": {s: round(b - a, 2) for s, (a, b) in reference["windows"].items()},
             "killed_in": {s: sum(r["killed_in"] == s for r in results) for s in ORDER},

@@ -20,6 +20,18 @@ def work_dir_from_env(explicit: Path | None = None) -> Path:
     return Path(os.environ.get("PASTEL_HOME", DEFAULT_WORK_DIR)).resolve()
 
 
+#: What ``configure_prefect`` sets for this process and a child ``pastel`` must choose for itself.
+PROCESS_SETTINGS = ("PREFECT_", "NUMBA_CACHE_DIR")
+
+
+def child_environment(**extra: str) -> dict[str, str]:
+    """The environment for a new ``pastel`` (or ``prefect``) process started by this one: the user's, less
+    the Prefect and Numba settings this process chose under its own work folder, plus ``extra``."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(PROCESS_SETTINGS)}
+    env.update(extra)
+    return env
+
+
 def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
     """Set Prefect's defaults under ``work_dir``; returns what it set."""
     work_dir = Path(work_dir)

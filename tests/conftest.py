@@ -1,6 +1,6 @@
 """Shared fixtures. Prefect's environment is set before anything imports it:
 its home, results and cache records go to a temporary folder, so caches never
-leak between test runs (shared/notes/prefect.md, gotcha 6)."""
+leak between test runs (Prefect reads its settings once, at import)."""
 
 import os
 import shutil
@@ -17,19 +17,6 @@ configure_prefect(_SESSION_WORK)
 
 DATA = Path(__file__).parent / "data"
 WINDMILL_META = DATA / "dycheck" / "paper-windmill-meta"
-
-
-def pytest_addoption(parser):
-    parser.addoption("--runslow", action="store_true", default=False, help="run tests marked slow")
-
-
-def pytest_collection_modifyitems(config, items):
-    if config.getoption("--runslow"):
-        return
-    skip = pytest.mark.skip(reason="slow: run with --runslow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -81,15 +68,50 @@ def prefect_harness():
 
 @pytest.fixture(scope="session")
 def tiny_cli_run(tiny_scene, tmp_path_factory) -> dict:
-    """``pastel run`` of the tiny scene as a user runs it (embedded server, $HOME empty), once per session.
+    """The fast tier's one run through every stage: ``pastel run`` of the tiny scene at the smoke preset, as
+    a user runs it (embedded server, $HOME empty), under the socket guard (tests/reliability/guard: every
+    connect and bind of every process logged, anything not loopback refused). Once per session.
 
-    Returns {"root", "out", "work", "home", "stdout"}; ``out`` is shared: copy it before changing it."""
-    from tests.flows.test_cli import _pastel
+    Returns {"root", "out", "work", "home", "env", "stdout", "net_log"}; ``out`` is shared: copy it before
+    changing it. A second run with ``env`` and ``--preset smoke`` finds every stage cached."""
+    from tests.helpers.cli import ROOT, pastel
 
     root = tmp_path_factory.mktemp("tiny-cli-run")
     (root / "home").mkdir()
     env = {"HOME": str(root / "home"), "PASTEL_HOME": str(root / "work")}
-    result = _pastel("run", tiny_scene, "--out", root / "a", env_extra=env, cwd=root)
+    guard = {"PYTHONPATH": f"{Path(__file__).parent / 'reliability' / 'guard'}:{ROOT}",
+             "PASTEL_NET_LOG": str(root / "net.log")}
+    result = pastel("run", tiny_scene, "--out", root / "a", "--preset", "smoke", env_extra={**env, **guard},
+                    cwd=root)
     assert result.returncode == 0, result.stderr[-3000:]
     return {"root": root, "out": root / "a", "work": root / "work", "home": root / "home", "env": env,
-            "stdout": result.stdout}
+            "stdout": result.stdout, "net_log": root / "net.log"}
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tiny_scene, tmp_path_factory) -> Path:
+    """A dataset root of three tiny scenes: a copy of ``tiny_scene``, seed 1, and a copy without depth."""
+    from pastel_core.synth.generate import generate_scene
+
+    root = tmp_path_factory.mktemp("dataset")
+    shutil.copytree(tiny_scene, root / "a-tiny0")
+    generate_scene(root / "b-tiny1", "tiny", seed=1)
+    shutil.copytree(tiny_scene, root / "c-broken")
+    shutil.rmtree(root / "c-broken" / "depth")
+    return root
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset_job(tiny_dataset, tmp_path_factory, prefect_harness):
+    """``reconstruct_dataset`` of ``tiny_dataset`` at the smoke preset on the thread runner, once per session:
+    (summary, work folder, store). Later jobs over the same scenes copy its store and find them cached."""
+    from flows.dataset import reconstruct_dataset
+    from pastel_core.fileio.store import StoreSpec
+    from pastel_core.jobs.dataset import DatasetJobConfig
+    from pastel_core.jobs.presets import preset_params
+
+    work = tmp_path_factory.mktemp("dataset-job")
+    store = StoreSpec(root=work / "store")
+    summary = reconstruct_dataset(root=tiny_dataset, out=work / "out", store=store, params=preset_params("smoke"),
+                                  job=DatasetJobConfig(scenes_at_once=3, heavy_at_once=1))
+    return summary, work, store

@@ -6,20 +6,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers.source import ROOT, imported_modules, python_files
 
 
 def _imports(package: str) -> dict[Path, set[str]]:
-    found = {}
-    for path in (ROOT / package).rglob("*.py"):
-        names = set()
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                names |= {a.name.split(".")[0] for a in node.names}
-            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                names.add(node.module.split(".")[0])
-        found[path] = names
-    return found
+    return {path: imported_modules(ast.parse(path.read_text(), str(path))) for path in python_files(package)}
 
 
 def test_core_never_imports_prefect_or_upper_layers():

@@ -1,6 +1,7 @@
 """Stage code versions: the part of every cache key that tracks pastel_core edits."""
 
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
@@ -13,9 +14,24 @@ def test_code_version_covers_the_stage_packages():
     assert {"ingest.py", "dycheck.py", "store.py", "se3.py", "models.py", "errors.py"} <= files
 
 
+def test_code_version_is_the_same_in_every_process():
+    """Computed afresh (not the cached value) here and in a new interpreter: the same digest, so a resumed
+    run, a worker process or another machine with the same code finds the cache records."""
+    import subprocess
+    import sys
+
+    stages.stage_code_version.cache_clear()
+    here = {name: stages.stage_code_version(name) for name in stages.STAGES}
+    code = ("import json; from pastel_core import stages; "
+            "print(json.dumps({n: stages.stage_code_version(n) for n in stages.STAGES}))")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           cwd=stages._CORE_ROOT.parent)
+    assert json.loads(other.stdout) == here
+    assert len(set(here.values())) == len(here)  # one digest per stage
+
+
 def test_code_version_changes_with_the_version_and_the_source(monkeypatch, tmp_path):
     before = stages.stage_code_version("ingest")
-    assert before == stages.stage_code_version("ingest")  # stable
     bumped = dataclasses.replace(stages.STAGES["ingest"], version=stages.STAGES["ingest"].version + 1)
     monkeypatch.setitem(stages.STAGES, "ingest", bumped)
     stages.stage_code_version.cache_clear()
@@ -51,7 +67,6 @@ STAGE_MODULES = {"ingest": "pastel_core.scenes.ingest", "panorama": "pastel_core
 
 def test_every_file_a_stage_imports_is_in_its_code_version():
     """Editing any pastel_core file a stage runs must invalidate its cache (and only those)."""
-    import json
     import subprocess
     import sys
 

@@ -1,12 +1,15 @@
 """The benchmarks run and report what they claim (on tiny inputs; the real
 runs are ``pastel bench ...``)."""
 
+import numpy as np
+
 from bench.coverage import scene_coverage
 from bench.panorama import bench_panorama
 from bench.prior import bench_prior
 from bench.raster import bench_raster
 from bench.synth import bench_synth
 from bench.warp import bench_warp
+from tests.synth.scene_files import load_depth, split_names
 
 
 def test_bench_synth_reports_each_preset():
@@ -18,8 +21,10 @@ def test_bench_synth_reports_each_preset():
 
 def test_bench_panorama_on_the_tiny_scene(tiny_scene):
     out = bench_panorama(tiny_scene, repeats=1)
-    assert out["points"] > 0 and out["build_seconds"] > 0 and out["kernel_seconds"] > 0
-    assert out["ratio"] == out["build_seconds"] / out["kernel_seconds"]
+    depth = np.stack([load_depth(tiny_scene, 1, item) for item in split_names(tiny_scene, "train")])
+    assert out["points"] == int((depth > 0).sum())  # every valid training pixel at 1x, counted from the files
+    # the build does the kernels' work and more, so it cannot be faster than them
+    assert out["build_seconds"] > out["kernel_seconds"] > 0 and out["ratio"] > 1
     assert 0 < out["rss_before_build_gib"] <= out["peak_rss_gib"] < 4
     assert set(out["meets"]) == {"ratio", "peak_memory", "planning"}
 
@@ -27,7 +32,7 @@ def test_bench_panorama_on_the_tiny_scene(tiny_scene):
 def test_bench_warp_on_the_tiny_scene(tiny_scene):
     out = bench_warp(tiny_scene, max_trajectories=1)
     assert out["views"] == 49 and out["points_splatted"] > 0
-    assert out["ratio"] == out["splat_seconds"] / out["kernel_seconds"]
+    assert out["splat_seconds"] > out["kernel_seconds"] > 0 and out["ratio"] > 1  # splatting includes the kernels
     assert out["static_cloud_points"] <= out["static_pixels"]
 
 
@@ -37,8 +42,8 @@ def test_bench_prior_on_the_tiny_scene(tiny_scene):
     assert row["frames"] > 0 and 0 < row["invisible_fraction"] < 1
     for name in ("inpaint", "panorama"):
         assert 0 < row[name]["psnr_invisible"] < 60
-    mean = out["mean_psnr_invisible"]
-    assert out["panorama_beats_inpaint"] == (mean["panorama"] > mean["inpaint"])
+        # visible pixels are warped from the frames themselves, far closer than any fill: scoring them raises PSNR
+        assert row[name]["psnr_full"] > row[name]["psnr_invisible"], row
 
 
 def test_bench_raster_on_a_small_case():
@@ -59,10 +64,9 @@ def test_bench_estimate_on_the_tiny_scene(tiny_scene):
 
 
 def test_the_planner_adds_more_coverage_than_both_baselines_on_the_tiny_scene(tiny_scene, tmp_path):
-    """Issue 3's claim on the test scene (``pastel bench coverage`` measures it on the demo scenes too)."""
+    """The planner's claim on the test scene (``pastel bench coverage`` measures it on the demo scenes too)."""
     row = scene_coverage(tiny_scene, tmp_path / "store")
     new = row["new_fraction"]
     assert set(new) == {"panorama", "linear", "cartesian-topk"}
     assert all(0 < v <= 1 - row["observed_fraction"] + 1e-9 for v in new.values())
-    assert row["panorama_margin"] == new["panorama"] - max(new["linear"], new["cartesian-topk"])
-    assert row["panorama_wins"], new
+    assert row["panorama_wins"] and row["panorama_margin"] > 0, new

@@ -3,7 +3,6 @@
 flow run, on two ``tiny`` scenes. Started and stopped by the test."""
 
 import json
-import os
 import shutil
 import socket
 import subprocess
@@ -14,7 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from flows.environment import child_environment
 from pastel_core.jobs.presets import preset_params
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
 ROOT = Path(__file__).resolve().parents[2]
 PREFECT = [sys.executable, "-m", "prefect"]
@@ -44,11 +46,11 @@ def _wait_healthy(url: str, server: subprocess.Popen, timeout: float = 180) -> N
 def server(tmp_path):
     """``prefect server start`` on 127.0.0.1 with its own home and database; yields the environment to use."""
     port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "NUMBA_CACHE_DIR"))}
-    env.update(PREFECT_HOME=str(tmp_path / "prefect"), PREFECT_SERVER_ANALYTICS_ENABLED="false", DO_NOT_TRACK="1",
-               PREFECT_SERVER_DATABASE_CONNECTION_URL=f"sqlite+aiosqlite:///{tmp_path / 'prefect.db'}",
-               PREFECT_API_URL=f"http://127.0.0.1:{port}/api", PREFECT_SERVER_API_HOST="127.0.0.1",
-               PREFECT_LOGGING_LEVEL="INFO", NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    env = child_environment(
+        PREFECT_HOME=str(tmp_path / "prefect"), PREFECT_SERVER_ANALYTICS_ENABLED="false", DO_NOT_TRACK="1",
+        PREFECT_SERVER_DATABASE_CONNECTION_URL=f"sqlite+aiosqlite:///{tmp_path / 'prefect.db'}",
+        PREFECT_API_URL=f"http://127.0.0.1:{port}/api", PREFECT_SERVER_API_HOST="127.0.0.1",
+        PREFECT_LOGGING_LEVEL="INFO", NUMBA_CACHE_DIR=str(tmp_path / "numba"))
     log = open(tmp_path / "server.log", "w")
     proc = subprocess.Popen([*PREFECT, "server", "start", "--host", "127.0.0.1", "--port", str(port)], env=env,
                             stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
@@ -88,16 +90,16 @@ def _listening_addresses(port: int) -> set[str]:
     return found
 
 
-def test_a_process_worker_runs_the_dataset_deployment(server, tiny_scene, tmp_path):
-    from pastel_core.synth.generate import generate_scene
-
+def test_a_process_worker_runs_the_dataset_deployment(server, tiny_dataset, tiny_dataset_job, tmp_path):
+    """The flow run is the dataset job's over its two good scenes, whose stages the worker finds in a copy of
+    the session's first job's store (the same scenes and parameters: cache hits; the computation itself is
+    tested there)."""
     env = server
     port = int(env["PREFECT_API_URL"].rsplit(":", 1)[1].split("/")[0])
     assert _listening_addresses(port) <= {"0100007F", "00000000000000000000000001000000"}  # 127.0.0.1, ::1
 
-    data = tmp_path / "data"
-    shutil.copytree(tiny_scene, data / "tiny0")
-    generate_scene(data / "tiny1", "tiny", seed=1)
+    data = tiny_dataset
+    shutil.copytree(tiny_dataset_job[2].root, tmp_path / "store")
     deploy_env = {**env, "PASTEL_IMAGE": "pastel:cuda", "PASTEL_DATA": str(data), "PASTEL_RESULTS": str(tmp_path)}
     _prefect(env, "work-pool", "create", "pastel-process", "--type", "process")
     _prefect(env, "work-pool", "create", "pastel-docker", "--type", "docker")
@@ -110,7 +112,8 @@ def test_a_process_worker_runs_the_dataset_deployment(server, tiny_scene, tmp_pa
         assert name in listed
 
     parameters = {"root": str(data), "out": str(tmp_path / "runs"), "store": {"root": str(tmp_path / "store")},
-                  "params": preset_params("smoke").model_dump(mode="json"), "job": {"scenes_at_once": 2}}
+                  "params": preset_params("smoke").model_dump(mode="json"),
+                  "job": {"scenes_at_once": 2, "only": ["a-tiny0", "b-tiny1"]}}
     bad = subprocess.run([*PREFECT, "deployment", "run", "reconstruct-dataset/dataset-process", "--params",
                           json.dumps({**parameters, "job": {"scenes_at_once": 0}})], env=env, cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
@@ -122,8 +125,8 @@ def test_a_process_worker_runs_the_dataset_deployment(server, tiny_scene, tmp_pa
                             env=worker_env, cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert worker.returncode == 0, worker.stdout[-3000:] + worker.stderr[-3000:]
     summary = json.loads((tmp_path / "runs" / "summary.json").read_text())
-    assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("tiny0", "completed"),
-                                                                       ("tiny1", "completed")]
-    assert all(s["metrics"]["psnr"] > 15 for s in summary["scenes"])
+    assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),
+                                                                       ("b-tiny1", "completed")]
+    assert all(s["metrics"]["psnr"] > 15 and s["cached_stages"] == 10 for s in summary["scenes"])
     states = _prefect(env, "flow-run", "ls", "--flow-name", "reconstruct-dataset")
     assert "COMPLETED" in states and "FAILED" not in states

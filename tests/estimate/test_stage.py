@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pastel_core.errors import StageError
-from pastel_core.estimate.accuracy import depth_abs_rel, trajectory_error
+from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
 from pastel_core.estimate.stage import EstimateConfig, estimate_scene
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.casual import CasualConfig
@@ -45,13 +45,20 @@ def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_pa
     assert err.ate_fraction < 0.03 and err.scale == pytest.approx(1.0, abs=0.12)
 
 
-def test_a_video_gets_poses_depth_and_masks(demo_train, tmp_path):
+@pytest.fixture(scope="module")
+def estimated_video(demo_train, tmp_path_factory):
+    """The demo scene's first 16 frames as a plain image sequence, everything estimated (once per module)."""
+    tmp_path = tmp_path_factory.mktemp("video")
     images = export.export_images(demo_train["root"], tmp_path / "frames")
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     scene = ingest_scene(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
+    return scene, estimate_scene(scene, EstimateConfig(), store), store
+
+
+def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
+    scene, out, store = estimated_video
     with pytest.raises(StageError, match="poses='dataset' but the dataset has no camera poses"):
         estimate_scene(scene, EstimateConfig(poses="dataset"), store)
-    out = estimate_scene(scene, EstimateConfig(), store)
     assert set(out.estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"} and not out.metric_scale
     assert out.estimated["poses"].startswith("colmap (16/16 registered")
     train = out.splits["train"]
@@ -64,10 +71,19 @@ def test_a_video_gets_poses_depth_and_masks(demo_train, tmp_path):
     scale = float(np.median(truth[ok] / depth[ok]))  # median scaling: the estimate's unit is arbitrary
     assert depth_abs_rel(depth, truth, static, scale=scale) < 0.2  # 17% on these 16 frames (one SfM thread)
     masks = store.get_array(train.dynamic_mask)
-    # From estimated depth and poses the masks are poor on a clip this short (IoU 0.005: the self-calibrated
-    # focal is 15% off over 16 frames, and the rigid-flow error drowns the residual test; docs/inputs.md);
-    # what holds is that they do not flag the static room wholesale.
+    # what holds today (the IoU itself: the strict xfail below) is that they do not flag the static room wholesale
     assert masks.shape == (16, 120, 160) and masks.mean() < 0.2
+
+
+@pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks are poor on a 16-frame clip (IoU "
+                                        "0.005: the self-calibrated focal is 15% off, and the rigid-flow error "
+                                        "drowns the residual test; docs/inputs.md)")
+def test_fully_estimated_masks_find_the_moving_object(estimated_video, demo_train):
+    """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth. Strict: when the
+    chain improves enough, this test fails until the xfail is removed."""
+    _, out, store = estimated_video
+    masks = store.get_array(out.splits["train"].dynamic_mask)
+    assert iou(masks, demo_train["mask"][:16]) >= 0.6
 
 
 def test_dataset_masks_required_but_absent(demo_train, tmp_path):

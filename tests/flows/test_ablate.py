@@ -9,6 +9,8 @@ from pastel_core.artifacts.jobs import SceneStatus
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.presets import preset_params
 
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
+
 #: Table 4 and the epsilon sweep (7 runs); the demo scene's full tables are in docs/jobs.md.
 GROUPS_TESTED = ("components", "epsilon")
 

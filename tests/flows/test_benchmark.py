@@ -8,7 +8,9 @@ import pytest
 
 from pastel_core.artifacts.jobs import BenchmarkRecord
 from pastel_core.fileio.store import StoreSpec
-from tests.flows.test_cli import _pastel
+from tests.helpers.cli import pastel
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +54,7 @@ def test_regression_is_flagged_and_the_cli_exits_3(two_nights, tiny_scene, tmp_p
     doctored = json.loads(history[-1].read_text())
     doctored["summary"]["mean_metrics"]["psnr"] += 1.0  # last night was 1 dB better
     history[-1].write_text(json.dumps(doctored))
-    result = _pastel("benchmark", tiny_scene, "--out", work / "out", "--store", store.root, "--work",
+    result = pastel("benchmark", tiny_scene, "--out", work / "out", "--store", store.root, "--work",
                      tmp_path / "work", "--dataset", "dycheck", "--preset", "smoke")
     assert result.returncode == 3, result.stderr[-3000:]
     assert "**REGRESSION**" in result.stdout and "| psnr |" in result.stdout

@@ -1,23 +1,14 @@
 """The ``pastel`` CLI as a user runs it, in subprocesses."""
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+import pytest
 
-
-def _pastel(*args, env_extra=None, cwd=ROOT):
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "NUMBA_CACHE_DIR"))}
-    env.update(env_extra or {})
-    return subprocess.run([sys.executable, "-m", "flows.cli", *map(str, args)], capture_output=True, text=True,
-                          env=env, cwd=cwd, timeout=600)
+from tests.helpers.cli import ROOT, pastel
 
 
 def test_inspect_scene_json(windmill_meta):
-    result = _pastel("inspect", windmill_meta, "--json")
+    result = pastel("inspect", windmill_meta, "--json")
     assert result.returncode == 0, result.stderr
     payload = json.loads(result.stdout)
     assert payload["kind"] == "scene"
@@ -26,7 +17,7 @@ def test_inspect_scene_json(windmill_meta):
 
 
 def test_bad_path_is_one_clear_line(tmp_path):
-    result = _pastel("inspect", tmp_path / "nope")
+    result = pastel("inspect", tmp_path / "nope")
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0
     assert "nope" in result.stderr and "does not exist" in result.stderr
@@ -37,7 +28,8 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
     root, home, work = tiny_cli_run["root"], tiny_cli_run["home"], tiny_cli_run["work"]
     assert "| pastel |" in tiny_cli_run["stdout"]  # the metric table
     assert tiny_cli_run["stdout"].strip().splitlines()[-1] == f"report: {root / 'a' / 'report.html'}"
-    result = _pastel("run", tiny_scene, "--out", root / "b", env_extra=tiny_cli_run["env"], cwd=root)
+    result = pastel("run", tiny_scene, "--out", root / "b", "--preset", "smoke", env_extra=tiny_cli_run["env"],
+                    cwd=root)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "cached" in result.stdout
     report = json.loads((root / "b" / "report.json").read_text())
@@ -46,7 +38,7 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
     assert (work / "store" / "prefect" / "results").is_dir()
     assert (work / "cache" / "numba").is_dir()  # compiled kernels
     assert not any(home.iterdir()), sorted(home.rglob("*"))
-    result = _pastel("inspect", root / "b", "--json", cwd=root)
+    result = pastel("inspect", root / "b", "--json", cwd=root)
     assert result.returncode == 0, result.stderr
     payload = json.loads(result.stdout)
     assert payload["kind"] == "run"
@@ -55,21 +47,22 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
 
 
 def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, tmp_path):
-    result = _pastel("run", "--help")
+    result = pastel("run", "--help")
     assert result.returncode == 0
     assert "refine.unreliable_ssim=0.3" in result.stdout and "epsilon: SSIM below this is unreliable" in result.stdout
-    result = _pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--set", "refine.nope=1")
+    result = pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--set", "refine.nope=1")
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0, result.stderr
     assert "unknown key 'refine.nope'" in result.stderr and "log: " in result.stderr
-    result = _pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--preset", "fast")
+    result = pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--preset", "fast")
     assert result.returncode == 2 and "unknown preset 'fast'" in result.stderr
 
 
+@pytest.mark.e2e
 def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
     """The casual-video path end to end: no poses, intrinsics, depth or masks come with the video."""
     video = ROOT / "tests" / "data" / "video" / "cockatoo.mp4"
-    result = _pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "w", "--preset", "smoke",
+    result = pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "w", "--preset", "smoke",
                      "--set", "ingest.casual.frame_step=20", "--set", "ingest.casual.max_side_px=160",
                      "--no-progress", cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]

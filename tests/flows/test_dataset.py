@@ -8,33 +8,26 @@ import shutil
 import pytest
 
 from pastel_core.artifacts.jobs import SceneStatus
-from pastel_core.fileio.store import StoreSpec
-from pastel_core.jobs.dataset import DatasetJobConfig
-from pastel_core.jobs.presets import preset_params
-from tests.flows.test_cli import _pastel
+from tests.helpers.cli import pastel
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
 
 @pytest.fixture(scope="module")
-def dataset_root(tiny_scene, tmp_path_factory):
-    from pastel_core.synth.generate import generate_scene
-
-    root = tmp_path_factory.mktemp("dataset")
-    shutil.copytree(tiny_scene, root / "a-tiny0")
-    generate_scene(root / "b-tiny1", "tiny", seed=1)
-    shutil.copytree(tiny_scene, root / "c-broken")
-    shutil.rmtree(root / "c-broken" / "depth")
-    return root
+def dataset_root(tiny_dataset):
+    return tiny_dataset
 
 
 @pytest.fixture(scope="module")
-def first_job(dataset_root, tmp_path_factory, prefect_harness):
-    from flows.dataset import reconstruct_dataset
+def first_job(tiny_dataset_job):
+    return tiny_dataset_job
 
-    work = tmp_path_factory.mktemp("dataset-job")
-    store = StoreSpec(root=work / "store")
-    summary = reconstruct_dataset(root=dataset_root, out=work / "out", store=store, params=preset_params("smoke"),
-                                  job=DatasetJobConfig(scenes_at_once=3, heavy_at_once=1))
-    return summary, work, store
+
+def _store_copy(first_job, tmp_path) -> str:
+    """A copy of the first job's store: its completed scenes are cache hits for the job under test."""
+    copy = tmp_path / "store"
+    shutil.copytree(first_job[2].root, copy)
+    return str(copy)
 
 
 def test_failing_scene_is_reported_and_the_others_finish(first_job):
@@ -85,7 +78,7 @@ def test_summary_is_a_table_artifact(first_job):
 
 def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, dataset_root, tmp_path):
     _, work, store = first_job
-    result = _pastel("dataset", dataset_root, "--out", tmp_path / "out", "--store", store.root, "--work",
+    result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--store", store.root, "--work",
                      tmp_path / "work", "--preset", "smoke", "--scenes-at-once", "3")
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
@@ -99,34 +92,36 @@ def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, da
     assert "training depth is missing" in open(log).read()
 
 
-def test_worker_processes_share_one_server(dataset_root, tmp_path):
-    """--workers 2: scenes run in a process pool whose workers use the CLI's one local server."""
-    result = _pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
-                     "smoke", "--workers", "2", "--only", "a-tiny0", "c-broken",
-                     env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})  # a worker's own server would say so on stderr
+def test_worker_processes_share_one_server(dataset_root, first_job, tmp_path):
+    """--workers 2: scenes run in a process pool whose workers use the CLI's one local server. The workers
+    find a-tiny0's stages in a copy of the first job's store (cache hits: it is the same scene with the same
+    parameters); c-broken's ingest runs and fails in its worker."""
+    result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
+                    "smoke", "--workers", "2", "--only", "a-tiny0", "c-broken", "--store",
+                    _store_copy(first_job, tmp_path),
+                    env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})  # a worker's own server would say so on stderr
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),
                                                                        ("c-broken", "failed")]
-    assert summary["scenes"][0]["metrics"]["psnr"] > 15
+    assert summary["scenes"][0]["metrics"]["psnr"] > 15 and summary["scenes"][0]["cached_stages"] == 10
     assert "Starting temporary server" not in result.stderr  # no worker started its own
     (log,) = (tmp_path / "work" / "logs").glob("dataset-*.log")
     assert log.read_text().count("Starting temporary server") == 1  # the CLI's shared one
 
 
 @pytest.mark.parametrize("runner", ["dask", "ray"])
-def test_cluster_workers_share_one_server(runner, dataset_root, tmp_path):
-    """A two-worker local Dask (or Ray, when prefect-ray is installed) cluster runs the scenes; its workers use
-    the CLI's one local server, and a failing scene still leaves the other to finish."""
-    pytest.importorskip(f"prefect_{runner}", reason=f"prefect-{runner} is not installed (pastel[{runner}])")
-    result = _pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
-                     "smoke", "--runner", runner, "--workers", "2", "--only", "a-tiny0", "c-broken",
-                     env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})
+def test_cluster_workers_share_one_server(runner, dataset_root, first_job, tmp_path):
+    """A two-worker local Dask or Ray cluster runs the scenes; its workers use the CLI's one local server, and a
+    failing scene still leaves the other to finish. (a-tiny0 from a copy of the first job's store, as above.)"""
+    result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
+                    "smoke", "--runner", runner, "--workers", "2", "--only", "a-tiny0", "c-broken", "--store",
+                    _store_copy(first_job, tmp_path), env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),
                                                                        ("c-broken", "failed")]
-    assert summary["scenes"][0]["metrics"]["psnr"] > 15
+    assert summary["scenes"][0]["metrics"]["psnr"] > 15 and summary["scenes"][0]["cached_stages"] == 10
     assert "Starting temporary server" not in result.stderr
     (log,) = (tmp_path / "work" / "logs").glob("dataset-*.log")
     text = log.read_text()
@@ -141,7 +136,7 @@ def test_a_dataset_of_mixed_layouts(tiny_scene, tmp_path):
     root = tmp_path / "mixed"
     export.export_kubric(tiny_scene, root / "scn00001")
     export.export_nsff(tiny_scene, root / "nsff")
-    result = _pastel("dataset", root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset", "smoke",
+    result = pastel("dataset", root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset", "smoke",
                      "--set", "ingest.factor=1", "--no-progress")
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     status = {s["scene"]: (s["status"], s.get("error")) for s in summary["scenes"]}

@@ -12,6 +12,8 @@ from pastel_core.artifacts.expand import ExpandArtifact
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
+
 
 @pytest.fixture
 def run_flow(prefect_harness, tmp_path):

@@ -14,6 +14,7 @@ from pastel_core.gaussians.rasterize.render import _check_shapes
 from pastel_core.gaussians.rasterize.sh import sh_to_rgb
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import camera_centers, look_at
+from tests.helpers.production import error_without_type_hooks
 
 
 def _scene(n=300, seed=0, device="cpu", sh_degree=None):
@@ -41,9 +42,19 @@ def test_backend_selection():
 
 def test_bad_shapes_name_the_argument():
     means, quats, scales, opac, colours, cams, K = _scene(10)
-    # Under pytest, jaxtyping checks the annotated shapes first; users get the ShapeError.
-    with pytest.raises((ShapeError, TypeCheckError)):
+    with pytest.raises(TypeCheckError):  # the annotations reject it too (the suite checks them at run time)
         rasterize(means, quats[:, :3], scales, opac, colours, cams, K, 80, 60)
+    error = error_without_type_hooks("""
+        import torch
+        from pastel_core.gaussians.rasterize import rasterize
+        from pastel_core.geometry.camera import intrinsics_matrix
+        n = 10
+        cams = torch.eye(4).expand(1, 4, 4).clone()
+        cams[:, 2, 3] = 4.0
+        rasterize(torch.zeros(n, 3), torch.ones(n, 3), torch.full((n, 3), 0.1), torch.full((n,), 0.5),
+                  torch.rand(n, 3), cams, intrinsics_matrix(70.0, 70.0, 39.5, 29.5)[None], 80, 60)
+    """)  # what a user gets
+    assert error["type"] == "ShapeError" and "quats_wxyz" in error["message"], error
     with pytest.raises(ShapeError, match="quats_wxyz"):
         _check_shapes(means, quats[:, :3], scales, opac, colours, cams, K, None)
     with pytest.raises(ShapeError, match="colors"):

@@ -8,25 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from pastel_core.geometry.camera import backproject_depth, intrinsics_matrix
+from pastel_core.geometry.camera import backproject_depth
 from pastel_core.geometry.equirect import angles_from_points, uv_from_angles
-from pastel_core.geometry.se3 import look_at, se3_inverse, transform_points
+from pastel_core.geometry.se3 import se3_inverse, transform_points
 from pastel_core.panorama.build import PanoramaInputs, build_panorama, spherical_centre
-
-F64 = torch.float64
-UP = torch.tensor([0.0, 1.0, 0.0], dtype=F64)
-
-
-def _inputs(num_frames=5, h=12, w=16, seed=0, world_up=UP) -> PanoramaInputs:
-    gen = torch.Generator().manual_seed(seed)
-    eyes = torch.stack([torch.tensor([math.cos(a) * 3, 1.5, math.sin(a) * 3], dtype=F64)
-                        for a in torch.linspace(-0.4, 0.4, num_frames).tolist()])
-    cams = look_at(eyes, torch.tensor([0.0, 1.0, 0.0], dtype=F64).expand(num_frames, 3), UP.expand(num_frames, 3))
-    K = intrinsics_matrix(14.0, 14.0, (w - 1) / 2, (h - 1) / 2).expand(num_frames, 3, 3).contiguous()
-    depth = (torch.rand(num_frames, h, w, generator=gen, dtype=F64) * 3 + 1.0).float()
-    depth[0, 0, :3] = 0.0  # a few invalid pixels
-    rgb = torch.randint(0, 256, (num_frames, h, w, 3), generator=gen, dtype=torch.uint8)
-    return PanoramaInputs(depth.numpy(), rgb.numpy(), cams, K, world_up)
+from tests.helpers.panorama import F64, UP, panorama_inputs
 
 
 def _world_points(inp: PanoramaInputs):
@@ -36,7 +22,7 @@ def _world_points(inp: PanoramaInputs):
 
 @pytest.mark.parametrize("quantised", [False, True])
 def test_centre_matches_a_per_frame_sort_reference(quantised):
-    inp = _inputs()
+    inp = panorama_inputs()
     if quantised:  # many ties at the percentile
         inp = PanoramaInputs(np.round(inp.depth_m), inp.rgb, inp.cam_from_world, inp.intrinsics, UP)
     pts, depth = _world_points(inp), torch.from_numpy(inp.depth_m).reshape(len(inp.depth_m), -1).double()
@@ -58,7 +44,7 @@ def test_centre_matches_a_per_frame_sort_reference(quantised):
 def test_centre_ignores_the_near_30_percent():
     """Foreground at depth 1 on exactly 30% of each frame, background at 5:
     P^c is the background's mean."""
-    inp = _inputs(num_frames=3)
+    inp = panorama_inputs(num_frames=3)
     depth = np.full_like(inp.depth_m, 5.0)
     n = depth[0].size
     depth.reshape(3, -1)[:, : int(0.3 * n)] = 1.0
@@ -71,7 +57,7 @@ def test_centre_ignores_the_near_30_percent():
 
 @pytest.mark.parametrize("chunk_points", [300, 400, 10_000])  # 1 frame per chunk; 2, 2, 1 frames; all at once
 def test_build_matches_a_plain_reference(chunk_points):
-    inp = _inputs()
+    inp = panorama_inputs()
     W = H = 64
     alpha = math.radians(60)
     out = build_panorama(inp, W, H, 0.3, alpha, chunk_points=chunk_points)
@@ -111,7 +97,7 @@ def test_build_matches_a_plain_reference(chunk_points):
 
 
 def test_panorama_frame_is_centred_on_the_view_and_up_is_vertical():
-    inp = _inputs()
+    inp = panorama_inputs()
     out = build_panorama(inp, 32, 32, 0.3, math.radians(30))
     rot = out.pano_from_world[:3, :3]
     assert torch.allclose(rot @ rot.T, torch.eye(3, dtype=F64), atol=1e-12)
@@ -123,5 +109,5 @@ def test_panorama_frame_is_centred_on_the_view_and_up_is_vertical():
 
 
 def test_estimated_up_when_the_dataset_has_none():
-    out = build_panorama(_inputs(world_up=None), 32, 32, 0.3, math.radians(30))
+    out = build_panorama(panorama_inputs(world_up=None), 32, 32, 0.3, math.radians(30))
     assert float(out.world_up @ UP) > 0.99

@@ -11,7 +11,7 @@ import pytest
 
 from pastel_core.panorama import kernels
 from pastel_core.panorama.build import build_panorama
-from tests.panorama.test_build import _inputs
+from tests.helpers.panorama import panorama_inputs
 
 
 def test_atan2_is_within_3e7_rad_of_float64_everywhere():
@@ -80,7 +80,7 @@ def test_frame_far_sums_skip_nan_and_negative_depth():
 
 
 def test_build_does_not_depend_on_the_thread_count():
-    inp = _inputs(num_frames=7)
+    inp = panorama_inputs(num_frames=7)
     before = numba.get_num_threads()
     try:
         outs = []

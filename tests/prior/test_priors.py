@@ -12,6 +12,7 @@ from pastel_core.geometry.equirect import pixel_center_directions
 from pastel_core.geometry.se3 import look_at
 from pastel_core.prior.base import PanoramaLookup, PriorInputs, ViewGeometry, make_prior
 from pastel_core.prior.panorama import ray_lookup
+from tests.helpers.production import error_without_type_hooks
 
 H, W = 12, 16
 
@@ -28,8 +29,15 @@ def test_inputs_follow_the_papers_storage():
     warped, valid = _video()
     with pytest.raises(ValueError, match="-1"):
         PriorInputs(np.where(valid[..., None], warped, 0.0), valid, warped[:1])
-    with pytest.raises((ValueError, TypeCheckError)):  # the suite's jaxtyping hook checks shapes first
+    with pytest.raises(TypeCheckError):  # the annotations reject it too (the suite checks them at run time)
         PriorInputs(warped, valid[:, :-1], warped[:1])
+    error = error_without_type_hooks("""
+        import numpy as np
+        from pastel_core.prior.base import PriorInputs
+        warped = np.zeros((3, 12, 16, 3), np.float32)
+        PriorInputs(warped, np.ones((3, 12, 15), bool), warped[:1])
+    """)  # what a user gets
+    assert error["type"] == "ValueError" and "expected [T, H, W, 3] and [T, H, W]" in error["message"], error
     with pytest.raises(ValueError, match="unknown prior backend 'nope'"):
         make_prior("nope")
 

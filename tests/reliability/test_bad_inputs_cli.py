@@ -5,7 +5,9 @@ import json
 import os
 import shutil
 
-from tests.flows.test_cli import _pastel
+import pytest
+
+from tests.helpers.cli import pastel
 from tests.reliability.corpus import CASES, TRUNCATED_MP4
 
 SAMPLE = ("png-truncated", "camera-nan-position", "depth-all-zero", "png-symlink-out-of-scene",
@@ -15,12 +17,13 @@ SAMPLE = ("png-truncated", "camera-nan-position", "depth-all-zero", "png-symlink
 def test_pastel_run_on_a_broken_video_is_one_line(tmp_path):
     video = tmp_path / "clip.mp4"
     video.write_bytes(TRUNCATED_MP4)
-    result = _pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "work", "--no-progress")
+    result = pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "work", "--no-progress")
     assert result.returncode != 0
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "clip.mp4" in lines[0] and "cannot open" in lines[0], result.stderr[-2000:]
 
 
+@pytest.mark.e2e
 def test_a_dataset_of_broken_scenes_reports_each_and_finishes_the_good_one(tiny_scene, tmp_path):
     root = tmp_path / "dataset"
     shutil.copytree(tiny_scene, root / "good")
@@ -41,7 +44,7 @@ def test_a_dataset_of_broken_scenes_reports_each_and_finishes_the_good_one(tiny_
     shutil.rmtree(root / "_staging")
     shutil.rmtree(root / "outside")
 
-    result = _pastel("dataset", root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset", "smoke",
+    result = pastel("dataset", root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset", "smoke",
                      "--no-progress")
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())

@@ -4,23 +4,26 @@ finish with the same outputs, and every object in the store is intact. (The wait
 a crashed holder: tests/fileio/test_locks.py.)"""
 
 import json
-import os
 import subprocess
 import sys
 
+import pytest
+
 from bench.reliability import ORDER, run_outputs
+from flows.environment import child_environment
 from pastel_core.fileio.store import sha256_file
-from tests.flows.test_cli import ROOT, _pastel
+from tests.helpers.cli import ROOT, pastel
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
 
 def test_a_run_and_a_dataset_job_on_one_store_compute_each_stage_once(tiny_scene, tmp_path):
     store = tmp_path / "store"
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "NUMBA_CACHE_DIR"))}
     run = subprocess.Popen([sys.executable, "-m", "flows.cli", "run", str(tiny_scene), "--out", str(tmp_path / "run"),
                             "--work", str(tmp_path / "work-run"), "--store", str(store), "--preset", "smoke",
-                            "--no-progress"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                           text=True)
-    job = _pastel("dataset", tiny_scene.parent, "--out", tmp_path / "job", "--work", tmp_path / "work-job",
+                            "--no-progress"], cwd=ROOT, env=child_environment(), stdout=subprocess.DEVNULL,
+                           stderr=subprocess.PIPE, text=True)
+    job = pastel("dataset", tiny_scene.parent, "--out", tmp_path / "job", "--work", tmp_path / "work-job",
                   "--store", store, "--preset", "smoke", "--no-progress", "--only", tiny_scene.name)
     _, run_err = run.communicate(timeout=900)
     assert run.returncode == 0, run_err[-3000:]

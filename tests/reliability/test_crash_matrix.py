@@ -2,7 +2,11 @@
 SIGKILL inside a stage; nothing partial is visible, and the re-run reuses exactly the finished stages and
 gives the outputs of an uninterrupted run, byte for byte."""
 
-from bench.reliability import ORDER, crash_matrix
+import pytest
+
+from bench.reliability import crash_matrix
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1800)]
 
 #: One trial each: the panorama (Numba kernels, compiled into a cache the runs share), the fit (a long
 #: optimisation) and the last stage; about 8 minutes on 2 cores.
@@ -13,11 +17,9 @@ def test_sigkill_inside_stages_then_resume_equals_uninterrupted(tiny_scene, tmp_
     summary = crash_matrix(tiny_scene, tmp_path, stages=SAMPLE, trials=1, seed=1)
     assert summary["uninterrupted_runs_identical"]
     for result in summary["results"]:
-        assert result["killed_by_signal"] and result["killed_in"] in ORDER, result
+        assert result["killed_by_signal"] and result["killed_in"] == result["stage"], result  # aimed, landed
         assert not result["partial_files"], result
         assert result["resumed"], result
         assert result["reused_exactly_the_finished"], result  # no completed stage recomputed, none skipped
         assert result["identical"], result
-    assert summary["survived"] == summary["trials"] == len(SAMPLE)
-    landed = sum(r["killed_in"] == r["stage"] for r in summary["results"])
-    assert landed >= len(SAMPLE) // 2, summary["results"]  # most kills hit the stage they aimed at
+    assert summary["survived"] == summary["landed"] == summary["trials"] == len(SAMPLE)

@@ -11,23 +11,12 @@ from pydantic import ValidationError
 from pastel_core.artifacts.models import ArtifactRef, MediaType
 from pastel_core.errors import SceneError
 from pastel_core.jobs.dataset import confined_scene, discover_scenes, select_scenes
-from tests.flows.test_cli import _pastel
+from tests.helpers.source import imported_modules, python_files
 
-ROOT = Path(__file__).resolve().parents[2]
-CODE = [p for package in ("pastel_core", "tasks", "flows") for p in sorted((ROOT / package).rglob("*.py"))]
+CODE = python_files("pastel_core", "tasks", "flows")
 NETWORK_MODULES = {"socket", "ssl", "urllib", "http", "requests", "httpx", "aiohttp", "ftplib", "smtplib",
                    "websockets", "urllib3"}
 PICKLE_MODULES = {"pickle", "cPickle", "cloudpickle", "dill", "joblib", "shelve", "marshal"}
-
-
-def _imports(tree: ast.AST) -> set[str]:
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-            names.add(node.module.split(".")[0])
-    return names
 
 
 def _keyword(call: ast.Call, name: str):
@@ -38,7 +27,7 @@ def test_no_pickle_anywhere_in_the_code():
     assert len(CODE) > 50
     for path in CODE:
         tree = ast.parse(path.read_text(), str(path))
-        assert not _imports(tree) & PICKLE_MODULES, path
+        assert not imported_modules(tree) & PICKLE_MODULES, path
         for node in ast.walk(tree):
             if not isinstance(node, ast.Call) or not isinstance(node.func, ast.Attribute):
                 continue
@@ -51,7 +40,7 @@ def test_no_pickle_anywhere_in_the_code():
 
 def test_pastel_core_imports_no_network_module():
     for path in (p for p in CODE if "pastel_core" in p.parts):
-        assert not _imports(ast.parse(path.read_text(), str(path))) & NETWORK_MODULES, path
+        assert not imported_modules(ast.parse(path.read_text(), str(path))) & NETWORK_MODULES, path
 
 
 def test_refs_cannot_name_a_file_outside_the_store():
@@ -77,14 +66,10 @@ def test_scene_names_and_links_stay_inside_the_dataset_root(tmp_path, tiny_scene
         confined_scene(root / "out-link", root)
 
 
-def test_a_whole_run_opens_no_connection_beyond_loopback(tiny_scene, tmp_path):
-    """`pastel run` under a socket guard in every process (the CLI and the Prefect server it starts)."""
-    log = tmp_path / "net.log"
-    guard = Path(__file__).parent / "guard"
-    result = _pastel("run", tiny_scene, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset", "smoke",
-                     "--no-progress", env_extra={"PYTHONPATH": f"{guard}:{ROOT}", "PASTEL_NET_LOG": str(log)})
-    assert result.returncode == 0, result.stderr[-3000:]
-    lines = log.read_text().splitlines()
+def test_a_whole_run_opens_no_connection_beyond_loopback(tiny_cli_run):
+    """`pastel run` under a socket guard in every process (the CLI and the Prefect server it starts): the
+    session's smoke run of the tiny scene runs under it (conftest.py)."""
+    lines = tiny_cli_run["net_log"].read_text().splitlines()
     assert any(" connect " in line for line in lines)  # the guard saw the client talk to its server
     assert not [line for line in lines if line.endswith("REFUSED")]
     binds = [line for line in lines if " bind " in line and "AF_UNIX" not in line]

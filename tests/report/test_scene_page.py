@@ -13,7 +13,7 @@ from PIL import Image
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
 from pastel_core.evaluate.table import SPLIT_COLUMNS, format_metric
 from pastel_core.report.scene import write_scene_report
-from tests.flows.test_cli import _pastel
+from tests.helpers.cli import pastel
 
 
 class _Page(HTMLParser):
@@ -112,7 +112,7 @@ def test_a_copied_run_folder_rebuilds_without_its_store(tiny_cli_run, tmp_path):
     (copy / "report.json").write_text(json.dumps(report))
     shutil.rmtree(copy / "report_files")
     (copy / "report.html").unlink()
-    result = _pastel("report", copy)
+    result = pastel("report", copy)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == f"report: {copy.resolve() / 'report.html'}"
     html = (copy / "report.html").read_text()

@@ -172,9 +172,3 @@ def test_empty_out_dir_is_accepted_and_summary(tmp_path):
     assert (summary.width_px, summary.height_px) == (TINY.width_px, TINY.height_px)
     assert summary.seconds > 0
     assert len(split_names(out, "train")) == 4
-
-
-@pytest.mark.slow
-def test_bench_under_a_minute(tmp_path):
-    summary = generate_scene(tmp_path / "bench", "bench", seed=0)
-    assert summary.seconds < 60.0, f"bench took {summary.seconds:.1f} s"

@@ -3,10 +3,11 @@ tint, sparse panoramas kept visible, and RGB order in and out."""
 
 import numpy as np
 import pytest
+from jaxtyping import TypeCheckError
 
-from pastel_core.errors import ShapeError
 from pastel_core.viz.palette import NOVEL_RGB, TRAJECTORY_RGB, UNOBSERVED_RGB
 from pastel_core.viz.panorama_figure import TrajectoryOverlay, panorama_coverage_figure, panorama_rgb_figure
+from tests.helpers.production import error_without_type_hooks
 
 BG = np.array(UNOBSERVED_RGB)
 
@@ -111,8 +112,13 @@ def test_footprint_edges_are_drawn_light_and_thin():
 
 
 def test_wrong_shapes_raise():
-    # Under the test suite's runtime type checks jaxtyping raises first (a TypeError); without them, ShapeError.
-    with pytest.raises((ShapeError, TypeError), match="pano_rgb"):
+    with pytest.raises(TypeCheckError, match="pano_rgb"):  # the annotations (checked at run time in the suite)
         panorama_rgb_figure(np.zeros((10, 20, 3), np.uint8)[..., :2], [], [])
+    error = error_without_type_hooks("""
+        import numpy as np
+        from pastel_core.viz.panorama_figure import panorama_rgb_figure
+        panorama_rgb_figure(np.zeros((10, 20, 2), np.uint8), [], [])
+    """)  # what a user gets
+    assert error["type"] == "ShapeError" and "pano_rgb" in error["message"], error
     with pytest.raises(ValueError, match="out_width"):
         panorama_rgb_figure(np.zeros((10, 20, 3), np.uint8), [], [], out_width=10)

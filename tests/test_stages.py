@@ -71,13 +71,24 @@ def test_every_file_a_stage_imports_is_in_its_code_version():
     import sys
 
     assert set(STAGE_MODULES) == set(stages.STAGES)
-    code = ("import json, sys, importlib; importlib.import_module(sys.argv[1]); "
-            "print(json.dumps(sorted(m.__file__ for n, m in sys.modules.items() "
-            "if n.startswith('pastel_core') and getattr(m, '__file__', None))))")
+    # One fresh interpreter (no pastel_core module loaded by the suite); before each stage's module every
+    # pastel_core module is dropped, so each import loads exactly what that stage needs (third-party
+    # modules stay loaded: they are not part of any code version).
+    code = ("import json, sys, importlib\n"
+            "found = {}\n"
+            "for module in sys.argv[1:]:\n"
+            "    for name in [n for n in sys.modules if n.startswith('pastel_core')]:\n"
+            "        del sys.modules[name]\n"
+            "    importlib.import_module(module)\n"
+            "    found[module] = sorted(m.__file__ for n, m in sys.modules.items()\n"
+            "                           if n.startswith('pastel_core') and getattr(m, '__file__', None))\n"
+            "print(json.dumps(found))\n")
+    out = subprocess.run([sys.executable, "-c", code, *STAGE_MODULES.values()], capture_output=True, text=True,
+                         check=True)
+    imported = json.loads(out.stdout)
     root = stages._CORE_ROOT
     for stage, module in STAGE_MODULES.items():
-        out = subprocess.run([sys.executable, "-c", code, module], capture_output=True, text=True, check=True)
-        used = {Path(f).resolve() for f in json.loads(out.stdout)} - {root / "__init__.py"}
+        used = {Path(f).resolve() for f in imported[module]} - {root / "__init__.py"}
         covered = {p.resolve() for entry in stages.STAGES[stage].packages for p in stages._sources(entry)}
         missing = sorted(str(p.relative_to(root)) for p in used - covered)
         assert not missing, f"stage {stage} imports files outside its code version: {missing}"

@@ -26,7 +26,7 @@ from pastel_core.jobs.dataset import headline_metrics
 from pastel_core.report.render import slug
 from pastel_core.report.scene import write_scene_report
 from pastel_core.stages import stage_code_version
-from tasks.caching import bind_to_store, stage_cache_policy
+from tasks.caching import bind_to_store, follow_moved_store, stage_cache_policy
 from tasks.publish import artifact_key
 from tasks.slots import stage_times
 
@@ -94,6 +94,9 @@ class StageRunner:
                                      holder)
 
         with exclusive(lock, on_wait=waiting):
+            if follow_moved_store(self.store_spec, key):
+                get_run_logger().info("stage %s: cache record written where the store used to be; now read "
+                                      "from %s", stage, self.store.root)
             return self._run_task_unlocked(stage, task, args)
 
     def _run_task_unlocked(self, stage: str, task: Task, args: tuple) -> tuple[Any, bool]:

@@ -11,6 +11,7 @@ that every worker reaches: S3, GCS, ...) through Prefect's
 
 import functools
 import hashlib
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from prefect.context import TaskRunContext
 from prefect.filesystems import RemoteFileSystem
 from prefect.settings import PREFECT_API_URL
 
+from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.stages import stage_code_version
 
@@ -65,6 +67,31 @@ def cache_keys_dir(store: StoreSpec) -> Path | RemoteFileSystem:
     if store.results_url:
         return _remote(store.results_url, "cache-keys", PREFECT_API_URL.value())
     return Path(store.root) / "prefect" / "cache-keys"
+
+
+def follow_moved_store(store: StoreSpec, key: str) -> bool:
+    """Point the cache record ``key`` at its result in this store when the store was copied or moved.
+
+    Prefect's cache record (``prefect/cache-keys/<key>``, the result's metadata as JSON) names the result
+    by absolute path, and reading a record that points to where the store used to be fails ("outside of
+    the base path"). The results folder is flat, so the result is the file of the same name in this
+    store's: the record is rewritten (atomically) to say so. Remote results (``results_url``) keep
+    relative keys and need nothing. True when the record was rewritten."""
+    if store.results_url:
+        return False
+    record = Path(store.root) / "prefect" / "cache-keys" / key
+    try:
+        metadata = json.loads(record.read_text())
+        old = Path(metadata["storage_key"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False  # no record, or not one of these: Prefect decides
+    results = (Path(store.root) / "prefect" / "results").resolve()
+    moved = old.is_absolute() and old.parent.parts[-2:] == ("prefect", "results") and old.parent != results
+    if not moved or not (results / old.name).is_file():
+        return False
+    metadata["storage_key"] = str(results / old.name)
+    atomic_write_text(record, json.dumps(metadata))
+    return True
 
 
 def bind_to_store(task: Task, stage: str, store: StoreSpec, refresh: bool = False) -> Task:

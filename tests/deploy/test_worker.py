@@ -3,7 +3,6 @@
 flow run, on two ``tiny`` scenes. Started and stopped by the test."""
 
 import json
-import shutil
 import socket
 import subprocess
 import sys
@@ -91,15 +90,14 @@ def _listening_addresses(port: int) -> set[str]:
 
 
 def test_a_process_worker_runs_the_dataset_deployment(server, tiny_dataset, tiny_dataset_job, tmp_path):
-    """The flow run is the dataset job's over its two good scenes, whose stages the worker finds in a copy of
-    the session's first job's store (the same scenes and parameters: cache hits; the computation itself is
+    """The flow run is the dataset job's over its two good scenes, whose stages the worker finds in the store
+    of the session's dataset job (the same scenes and parameters: cache hits; the computation itself is
     tested there)."""
     env = server
     port = int(env["PREFECT_API_URL"].rsplit(":", 1)[1].split("/")[0])
     assert _listening_addresses(port) <= {"0100007F", "00000000000000000000000001000000"}  # 127.0.0.1, ::1
 
-    data = tiny_dataset
-    shutil.copytree(tiny_dataset_job[2].root, tmp_path / "store")
+    data, store = tiny_dataset, tiny_dataset_job[2].root
     deploy_env = {**env, "PASTEL_IMAGE": "pastel:cuda", "PASTEL_DATA": str(data), "PASTEL_RESULTS": str(tmp_path)}
     _prefect(env, "work-pool", "create", "pastel-process", "--type", "process")
     _prefect(env, "work-pool", "create", "pastel-docker", "--type", "docker")
@@ -111,7 +109,7 @@ def test_a_process_worker_runs_the_dataset_deployment(server, tiny_dataset, tiny
                  "nightly-kubernetes"):
         assert name in listed
 
-    parameters = {"root": str(data), "out": str(tmp_path / "runs"), "store": {"root": str(tmp_path / "store")},
+    parameters = {"root": str(data), "out": str(tmp_path / "runs"), "store": {"root": str(store)},
                   "params": preset_params("smoke").model_dump(mode="json"),
                   "job": {"scenes_at_once": 2, "only": ["a-tiny0", "b-tiny1"]}}
     bad = subprocess.run([*PREFECT, "deployment", "run", "reconstruct-dataset/dataset-process", "--params",

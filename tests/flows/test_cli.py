@@ -1,6 +1,7 @@
 """The ``pastel`` CLI as a user runs it, in subprocesses."""
 
 import json
+import shutil
 
 import pytest
 
@@ -44,6 +45,21 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
     assert payload["kind"] == "run"
     assert payload["manifests"]["ingest"]["stats"]["num_train"] > 0
     assert payload["manifests"]["evaluate"]["protocol"] == "dycheck"
+
+
+def test_a_copied_store_answers_every_stage_from_its_cache(tiny_scene, tiny_cli_run, tmp_path):
+    """The session run's store copied elsewhere (another machine, a renamed volume): a run on the copy finds
+    every stage cached, although Prefect's records name their results by the old absolute path."""
+    store = tmp_path / "elsewhere" / "store"
+    shutil.copytree(tiny_cli_run["work"] / "store", store)
+    result = pastel("run", tiny_scene, "--out", tmp_path / "out", "--store", store, "--work", tmp_path / "work",
+                    "--preset", "smoke", "--no-progress")
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
+    for record in (store / "prefect" / "cache-keys").iterdir():  # every record now names this store's result
+        key = json.loads(record.read_text()).get("storage_key")
+        assert key is None or key.startswith(str(store.resolve())), key
 
 
 def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, tmp_path):

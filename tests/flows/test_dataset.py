@@ -3,7 +3,6 @@ finish, the summary says which failed and why, a second run reuses every
 completed stage; ``pastel dataset`` exits non-zero with one line per failure."""
 
 import json
-import shutil
 
 import pytest
 
@@ -21,13 +20,6 @@ def dataset_root(tiny_dataset):
 @pytest.fixture(scope="module")
 def first_job(tiny_dataset_job):
     return tiny_dataset_job
-
-
-def _store_copy(first_job, tmp_path) -> str:
-    """A copy of the first job's store: its completed scenes are cache hits for the job under test."""
-    copy = tmp_path / "store"
-    shutil.copytree(first_job[2].root, copy)
-    return str(copy)
 
 
 def test_failing_scene_is_reported_and_the_others_finish(first_job):
@@ -94,11 +86,11 @@ def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, da
 
 def test_worker_processes_share_one_server(dataset_root, first_job, tmp_path):
     """--workers 2: scenes run in a process pool whose workers use the CLI's one local server. The workers
-    find a-tiny0's stages in a copy of the first job's store (cache hits: it is the same scene with the same
-    parameters); c-broken's ingest runs and fails in its worker."""
+    find a-tiny0's stages in the first job's store (cache hits: it is the same scene with the same
+    parameters, and nothing is written there); c-broken's ingest runs and fails in its worker."""
     result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
                     "smoke", "--workers", "2", "--only", "a-tiny0", "c-broken", "--store",
-                    _store_copy(first_job, tmp_path),
+                    first_job[2].root,
                     env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})  # a worker's own server would say so on stderr
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
@@ -113,10 +105,10 @@ def test_worker_processes_share_one_server(dataset_root, first_job, tmp_path):
 @pytest.mark.parametrize("runner", ["dask", "ray"])
 def test_cluster_workers_share_one_server(runner, dataset_root, first_job, tmp_path):
     """A two-worker local Dask or Ray cluster runs the scenes; its workers use the CLI's one local server, and a
-    failing scene still leaves the other to finish. (a-tiny0 from a copy of the first job's store, as above.)"""
+    failing scene still leaves the other to finish. (a-tiny0 from the first job's store, as above.)"""
     result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
                     "smoke", "--runner", runner, "--workers", "2", "--only", "a-tiny0", "c-broken", "--store",
-                    _store_copy(first_job, tmp_path), env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})
+                    first_job[2].root, env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),

@@ -1,4 +1,4 @@
-"""``pastel bench coverage``: issue 3's claim, measured. On generated synthetic scenes (``--presets``, seeds
+"""``pastel bench coverage``: the planner's claim, measured. On generated synthetic scenes (``--presets``, seeds
 ``0..--seeds-1``), the share of the sphere around P^c that PASTEL's trajectories add beyond what the input
 frames saw, against the two Cartesian baselines of the paper's Table 4 (``linear`` and ``cartesian-topk``),
 with the measure of ``pastel_core/trajectory/coverage.py`` and the default stage configs (ingest factor 2,

@@ -4,7 +4,7 @@ its irreducible kernels on the same points, measured side by side.
 
 Kernels: one ``torch.atan2`` over all points and one ``scatter_reduce`` (amin)
 of their distances into a 2048x2048 float32 buffer, contiguous float32.
-Targets (issue 3): build / kernels <= 3, peak memory < 4 GiB, planning < 1 s.
+Targets: build / kernels <= 3, peak memory < 4 GiB, planning < 1 s.
 Peak memory is the build's high-water mark of resident memory, measured in a
 fresh subprocess from /proc/self/status VmHWM (``ru_maxrss`` would inherit
 the forking parent's size); it includes the memory-mapped frames the build touches.

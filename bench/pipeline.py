@@ -10,7 +10,7 @@ process, not per scene):
 - cached fraction = the second run's wall time / the first's (every stage a
   cache hit).
 
-Targets (issue 8): overhead <= 10% on ``demo``, cached re-run <= 5%.
+Targets: overhead <= 10% on ``demo``, cached re-run <= 5%.
 """
 
 import os

@@ -6,7 +6,7 @@ where it fits, and peak memory in a fresh subprocess (VmHWM above the
 imports). Where CUDA and gsplat are present, the same cases for ``gsplat``
 and for the ``torch`` backend on the GPU.
 
-Targets (issue 5, 2 CPU cores): >= 50x the dense reference at 2k Gaussians
+Targets (2 CPU cores): >= 50x the dense reference at 2k Gaussians
 and 128x96; >= 50 M Gaussian-pixel evaluations per second forward+backward
 at 10k and 256x192; peak memory < 300 MB at 50k and 256x192. Evaluations
 are the (Gaussian, 8x8 tile) pairs times 64 pixels: the work the tiles are

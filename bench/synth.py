@@ -1,6 +1,6 @@
 """``pastel bench synth``: generation time of each synthetic scene preset.
 
-Target (issue 2): the ``bench`` preset generates in under 60 s on 2 cores.
+Target: the ``bench`` preset generates in under 60 s on 2 cores.
 Reports wall and CPU seconds and throughput in rendered pixels per second, so
 runs on noisy machines can be compared by ratio.
 """

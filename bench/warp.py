@@ -4,7 +4,7 @@ kernels on the same points, measured side by side, view by view.
 
 Kernels per view: one 3x4 projection of the view's points (``torch.addmm``)
 and one ``scatter_reduce`` (amin) of their depths into the target image
-(float32, indices computed beforehand, untimed). Target (issue 4): splat /
+(float32, indices computed beforehand, untimed). Target: splat /
 kernels <= 4.
 """
 

@@ -73,9 +73,9 @@ def shared_server() -> Iterator[str | None]:
     """One local Prefect server for this process and every worker it starts.
 
     Without it, each worker process of the embedded mode starts its own
-    temporary server on the same database (7-10 s each, lock contention;
-    shared/notes/prefect.md, sec. 5). A ``PREFECT_API_URL`` already set (a real
-    server) is used as is. Yields the API URL.
+    temporary server on the same database (7-10 s each, lock contention).
+    A ``PREFECT_API_URL`` already set (a real server) is used as is. Yields
+    the API URL.
     """
     if os.environ.get("PREFECT_API_URL"):
         yield os.environ["PREFECT_API_URL"]

@@ -10,7 +10,7 @@
 
 Every runner but ``thread`` runs scenes in other processes; those must reach
 the same Prefect API (``PREFECT_API_URL``), or each starts a temporary server
-of its own (shared/notes/prefect.md sec. 5): the CLI starts one local server
+of its own: the CLI starts one local server
 for them (``flows.environment.shared_server``); on a cluster it is the
 deployment's server. prefect-dask and prefect-ray are optional extras
 (``pip install 'pastel[dask]'``, ``'pastel[ray]'``); a missing one is an

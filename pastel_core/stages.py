@@ -3,8 +3,7 @@
 A stage's *code version* is a digest of its explicit ``version`` number and
 the source of every ``pastel_core`` package it uses. Cache keys include it, so
 editing the code behind a stage invalidates that stage's cached results
-(Prefect's ``TASK_SOURCE`` only hashes the thin task wrapper,
-shared/notes/prefect.md gotcha 3), while unrelated edits keep them.
+(Prefect's ``TASK_SOURCE`` only hashes the thin task wrapper), while unrelated edits keep them.
 """
 
 import functools

@@ -1,5 +1,5 @@
 """Artifacts: the small, frozen pydantic manifests that stages exchange.
 
 They live in an importable module because Prefect's JSON serializer records
-each model's qualified class name (shared/notes/prefect.md, gotcha 2).
+each model's qualified class name.
 """

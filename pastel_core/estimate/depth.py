@@ -1,5 +1,5 @@
 """Multi-view depth without a network: a plane sweep over neighbouring frames,
-completed with the structure-from-motion points (shared/notes/estimators.md sec. 3.4).
+completed with the structure-from-motion points.
 
 For reference frame i and sources i +- 3, i +- 6 (those that exist):
 

@@ -4,7 +4,7 @@ Backends (``EstimateConfig.flow``):
 
 * ``dis``: OpenCV's DIS, medium preset, on grey images. Offline, ~12 ms per
   256x192 pair on two cores, end-point error 0.20 px on a textured synthetic
-  scene (shared/notes/estimators.md sec. 3.1): the default.
+  scene: the default.
 * ``raft``: torchvision's RAFT-large from a local checkpoint
   (``raft_large_C_T_SKHT_V2-ff5fadd5.pth``); needs torchvision (the ``gpu``
   extra) and never downloads.

@@ -1,5 +1,5 @@
 """Dynamic masks: where the measured optical flow disagrees with the flow the
-camera's motion alone would cause (shared/notes/estimators.md sec. 3.2).
+camera's motion alone would cause.
 
 For frame i and a partner j (gaps 1, 2, 4 both ways):
 

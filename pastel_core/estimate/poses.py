@@ -6,7 +6,7 @@ matching for short clips, incremental mapping with a fixed seed; the largest
 model is kept. Known intrinsics are fixed (PINHOLE), unknown ones are one
 shared SIMPLE_PINHOLE camera refined by bundle adjustment (pastel has no lens
 distortion). Measured on a textured synthetic clip: 24/24 frames registered,
-ATE 1.0 cm over a 1.46 m path (shared/notes/estimators.md sec. 3.3). The
+ATE 1.0 cm over a 1.46 m path. The
 scale is arbitrary (``scaled``/``metric_scale_from`` fix it from metric depth).
 
 Small frames are upsampled by an integer factor before SIFT (``min_side_px``):

@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 
 
 class EstimateConfig(BaseModel):
-    """Backends of the estimate stage (shared/notes/estimators.md)."""
+    """Backends of the estimate stage (docs/inputs.md)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     poses: Literal["auto", "dataset", "colmap"] = Field(

@@ -3,8 +3,7 @@
 DyCheck and its peers score ``lpips.LPIPS(net="alex", spatial=True)``. That
 package cannot be used here: it builds its backbone with torchvision's
 ``alexnet(pretrained=True)``, which downloads ImageNet weights at run time,
-and no torchvision wheel works next to the pinned torch 2.13 CPU build
-(shared/notes/dependencies.md sec. 10). So the network is written out here,
+and no torchvision wheel works next to the pinned torch 2.13 CPU build. So the network is written out here,
 layer for layer as torchvision's AlexNet ``features`` and LPIPS's
 ``ScalingLayer``, channel normalisation and 1x1 linear heads, and its weights
 are loaded from two local files:

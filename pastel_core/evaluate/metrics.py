@@ -1,7 +1,6 @@
 """PSNR and SSIM exactly as the benchmarks compute them.
 
-DyCheck (``dycheck/core/metrics/image.py``; shared/notes/formats-and-protocols.md
-sec. 1.6), which SoM and MoSca reproduce:
+DyCheck (``dycheck/core/metrics/image.py``), which SoM and MoSca reproduce:
 
 * Images and masks are quantised first, ``uint8(clip(x 255)) / 255`` with
   truncation (DyCheck's ``to_quantized_float32``).

@@ -1,4 +1,4 @@
-"""Named evaluation protocols, because peers differ (shared/notes/formats-and-protocols.md sec. 1.6).
+"""Named evaluation protocols, because peers differ.
 
 * ``dycheck``: factor 2 (360 x 480); covisibility-masked mPSNR, mSSIM, mLPIPS
   beside the full-image ones; 11-tap Gaussian SSIM as a partial convolution;

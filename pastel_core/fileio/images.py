@@ -2,7 +2,7 @@
 
 In memory images are RGB(A) uint8 ``[H, W, C]`` or float32; OpenCV's BGR order
 never leaves this module. OpenImageIO is imported lazily and always receives
-3-D arrays (OIIO 3.2.2's 2-D array bug, shared/notes/dependencies.md sec. 7).
+3-D arrays (OIIO 3.2.2 mishandles 2-D ones).
 """
 
 from pathlib import Path

@@ -1,5 +1,5 @@
 """Kubric-4D scenes in the layout of the Generative Camera Dolly release
-(basilevh/gcd ``data-gen/export_kub_mv.py``; shared/notes/formats-and-protocols.md sec. 2)::
+(basilevh/gcd ``data-gen/export_kub_mv.py``)::
 
     scn{idx:05d}/scn{idx:05d}_p0_v{V}.json          metadata per view V (written last by the exporter)
     scn{idx:05d}/frames_p0_v{V}/rgba_{t:05d}.png    uint8 RGBA

@@ -1,5 +1,5 @@
 """Motion bases: the Shape-of-Motion parameterisation of dynamic Gaussians
-(shared/notes/formats-and-protocols.md sec. 4.1).
+(Wang et al., 2024).
 
 K global rigid motions per frame, ``world_t_from_canonical[k, t]``, stored as
 a 6D rotation (Zhou et al.) and a translation. A dynamic Gaussian has

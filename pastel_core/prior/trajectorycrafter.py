@@ -3,7 +3,7 @@ of TrajectoryCrafter (github.com/TrajectoryCrafter/TrajectoryCrafter) and its
 weights, all at configured local paths. Nothing is downloaded: the hub
 libraries are switched offline before anything is loaded.
 
-Its input contract (shared/notes/formats-and-protocols.md, sec. 3):
+Its input contract:
 ``video`` [1, 3, F, 384, 672] in [0, 1] with holes 0, ``mask_video``
 [1, 1, F, 384, 672] with 255 = generate and 0 = keep, ``reference`` the first
 10 source frames [1, 3, 10, 384, 672] in [0, 1], F = 4k + 1 (49), sizes

@@ -1,4 +1,4 @@
-"""Differentiable Gaussian rasterization (issue 5).
+"""Differentiable Gaussian rasterization (docs/rasterizer.md).
 
 ``render.rasterize`` is the entry point; ``project`` holds gsplat 1.5.3's
 projection, ``tiles`` the binning, ``composite`` the tiled compositor of the

@@ -9,7 +9,7 @@ them into ``E`` for every pixel of a block of tiles; its gradient is another
 small product (the moments of dL/dE over the tile's pixels).
 
 Forward, per block of tiles and front to back in chunks of ``chunk`` Gaussians
-(gsplat 1.5.3's rules, shared/notes/rasterizer.md sec. 3.7):
+(gsplat 1.5.3's rules):
 ``alpha = min(0.999, exp(E))``, zero below 1/255; the transmittance is
 carried from chunk to chunk; a pixel stops *before* the first Gaussian that
 would take its transmittance to <= 1e-4 (that one is not composited), and a

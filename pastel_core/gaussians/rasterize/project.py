@@ -1,5 +1,5 @@
 """3D Gaussians to screen-space conics, as gsplat 1.5.3 computes them
-(shared/notes/rasterizer.md, sec. 3), in pastel's camera conventions.
+in pastel's camera conventions.
 
 * Covariance ``(R S)(R S)^T`` from a normalised quaternion (w, x, y, z) and scales.
 * Camera: ``cam_from_world`` (OpenCV axes); a Gaussian is culled when its

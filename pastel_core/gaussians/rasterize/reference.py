@@ -2,7 +2,7 @@
 plain autograd. Slow and memory-hungry by design (C x H x W x N); it is what
 the fast backends are tested against, and it must stay obviously right.
 
-Compositing as gsplat 1.5.3 (shared/notes/rasterizer.md, sec. 3.7), per pixel
+Compositing as gsplat 1.5.3 does it, per pixel
 front to back in camera-z order: ``sigma = (a dx^2 + c dy^2) / 2 + b dx dy``,
 ``alpha = min(0.999, o exp(-sigma))``, skipped when ``sigma < 0`` or
 ``alpha < 1/255``; with ``T`` the transmittance before a Gaussian, it stops

@@ -79,13 +79,13 @@ def follow_moved_store(store: StoreSpec, key: str) -> bool:
     relative keys and need nothing. True when the record was rewritten."""
     if store.results_url:
         return False
-    record = Path(store.root) / "prefect" / "cache-keys" / key
+    record = cache_keys_dir(store) / key
     try:
         metadata = json.loads(record.read_text())
         old = Path(metadata["storage_key"])
     except (OSError, ValueError, KeyError, TypeError):
         return False  # no record, or not one of these: Prefect decides
-    results = (Path(store.root) / "prefect" / "results").resolve()
+    results = results_dir(store).resolve()
     moved = old.is_absolute() and old.parent.parts[-2:] == ("prefect", "results") and old.parent != results
     if not moved or not (results / old.name).is_file():
         return False

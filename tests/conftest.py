@@ -104,7 +104,7 @@ def tiny_dataset(tiny_scene, tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def tiny_dataset_job(tiny_dataset, tmp_path_factory, prefect_harness):
     """``reconstruct_dataset`` of ``tiny_dataset`` at the smoke preset on the thread runner, once per session:
-    (summary, work folder, store). Later jobs over the same scenes copy its store and find them cached."""
+    (summary, work folder, store). Later jobs over the same scenes read its store and find them cached."""
     from flows.dataset import reconstruct_dataset
     from pastel_core.fileio.store import StoreSpec
     from pastel_core.jobs.dataset import DatasetJobConfig

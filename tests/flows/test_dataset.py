@@ -12,18 +12,8 @@ from tests.helpers.cli import pastel
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
 
-@pytest.fixture(scope="module")
-def dataset_root(tiny_dataset):
-    return tiny_dataset
-
-
-@pytest.fixture(scope="module")
-def first_job(tiny_dataset_job):
-    return tiny_dataset_job
-
-
-def test_failing_scene_is_reported_and_the_others_finish(first_job):
-    summary, work, _ = first_job
+def test_failing_scene_is_reported_and_the_others_finish(tiny_dataset_job):
+    summary, work, _ = tiny_dataset_job
     by_name = {o.scene: o for o in summary.scenes}
     assert list(by_name) == ["a-tiny0", "b-tiny1", "c-broken"]
     assert by_name["a-tiny0"].status is SceneStatus.COMPLETED and by_name["b-tiny1"].status is SceneStatus.COMPLETED
@@ -46,9 +36,9 @@ def test_failing_scene_is_reported_and_the_others_finish(first_job):
     assert (work / "out" / "b-tiny1" / "report_files" / "thumbnail.png").is_file()
 
 
-def test_heavy_stages_never_overlap(first_job):
+def test_heavy_stages_never_overlap(tiny_dataset_job):
     """heavy_at_once=1: the prior, fit, refine and render bodies of the two scenes ran one at a time."""
-    summary, work, _ = first_job
+    summary, work, _ = tiny_dataset_job
     from pastel_core.artifacts.report import RunReport
 
     reports = [RunReport.model_validate_json((work / "out" / n / "report.json").read_text())
@@ -58,19 +48,19 @@ def test_heavy_stages_never_overlap(first_job):
     assert summary.seconds >= heavy * 0.95  # serialised: the job lasts at least as long as all heavy bodies
 
 
-def test_summary_is_a_table_artifact(first_job):
+def test_summary_is_a_table_artifact(tiny_dataset_job):
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
 
     with get_client(sync_client=True) as client:
         arts = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=[
-            f"dataset-{first_job[0].root.split('/')[-1].lower()}-summary"])))
+            f"dataset-{tiny_dataset_job[0].root.split('/')[-1].lower()}-summary"])))
     assert arts and arts[0].type == "table"
 
 
-def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, dataset_root, tmp_path):
-    _, work, store = first_job
-    result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--store", store.root, "--work",
+def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(tiny_dataset_job, tiny_dataset, tmp_path):
+    _, work, store = tiny_dataset_job
+    result = pastel("dataset", tiny_dataset, "--out", tmp_path / "out", "--store", store.root, "--work",
                      tmp_path / "work", "--preset", "smoke", "--scenes-at-once", "3")
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
@@ -84,13 +74,13 @@ def test_second_run_reuses_completed_stages_and_cli_exits_non_zero(first_job, da
     assert "training depth is missing" in open(log).read()
 
 
-def test_worker_processes_share_one_server(dataset_root, first_job, tmp_path):
+def test_worker_processes_share_one_server(tiny_dataset, tiny_dataset_job, tmp_path):
     """--workers 2: scenes run in a process pool whose workers use the CLI's one local server. The workers
-    find a-tiny0's stages in the first job's store (cache hits: it is the same scene with the same
+    find a-tiny0's stages in the session dataset job's store (cache hits: it is the same scene with the same
     parameters, and nothing is written there); c-broken's ingest runs and fails in its worker."""
-    result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
+    result = pastel("dataset", tiny_dataset, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
                     "smoke", "--workers", "2", "--only", "a-tiny0", "c-broken", "--store",
-                    first_job[2].root,
+                    tiny_dataset_job[2].root,
                     env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})  # a worker's own server would say so on stderr
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
@@ -103,12 +93,12 @@ def test_worker_processes_share_one_server(dataset_root, first_job, tmp_path):
 
 
 @pytest.mark.parametrize("runner", ["dask", "ray"])
-def test_cluster_workers_share_one_server(runner, dataset_root, first_job, tmp_path):
+def test_cluster_workers_share_one_server(runner, tiny_dataset, tiny_dataset_job, tmp_path):
     """A two-worker local Dask or Ray cluster runs the scenes; its workers use the CLI's one local server, and a
-    failing scene still leaves the other to finish. (a-tiny0 from the first job's store, as above.)"""
-    result = pastel("dataset", dataset_root, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
+    failing scene still leaves the other to finish. (a-tiny0 from the session dataset job's store, as above.)"""
+    result = pastel("dataset", tiny_dataset, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
                     "smoke", "--runner", runner, "--workers", "2", "--only", "a-tiny0", "c-broken", "--store",
-                    first_job[2].root, env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})
+                    tiny_dataset_job[2].root, env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),

@@ -5,8 +5,7 @@ import sys
 from pathlib import Path
 
 from flows.environment import child_environment
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers.source import ROOT
 
 
 def pastel(*args, env_extra: dict[str, str] | None = None, cwd: Path = ROOT,

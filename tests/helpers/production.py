@@ -12,7 +12,7 @@ import textwrap
 from tests.helpers.source import ROOT
 
 _REPORT = """
-import json, sys, traceback
+import json, sys
 try:
     exec(compile(sys.argv[1], "<test>", "exec"), {})
 except Exception as error:

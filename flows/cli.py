@@ -6,7 +6,7 @@
     pastel benchmark ROOT --out OUT --dataset dycheck --preset default   nightly benchmark (exit 3 on regression)
     pastel ablate SCENE --out OUT [--groups components epsilon ...]     the paper's ablation tables
     pastel eval PRED_DIR SCENE --protocol dycheck [--json]               score a folder of predictions
-    pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--layout kubric4d, nsff, video...)
+    pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--shape room, --layout video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
     pastel bench {synth,panorama,coverage,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON)
@@ -21,6 +21,7 @@ import argparse
 import sys
 from pathlib import Path
 
+SHAPES = ("arc", "room", "tabletop", "orbit")
 BENCHES = ("synth", "panorama", "coverage", "warp", "prior", "raster", "pipeline", "estimate", "reliability")
 
 
@@ -82,6 +83,8 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="generate the demo scene and run the whole pipeline on it",
                        epilog=epilog, formatter_class=fmt)
     p.add_argument("--scene-preset", default="demo", choices=["tiny", "demo", "bench"], help="synthetic scene size")
+    p.add_argument("--scene-shape", default="arc", choices=SHAPES,
+                   help="synthetic scene shape: arc (default), room, tabletop, orbit")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="run folder; default WORK/runs/<scene>")
     _add_common(p)
@@ -127,6 +130,9 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--preset", default="tiny", choices=["tiny", "demo", "bench"])
     p.add_argument("--layout", default="dycheck", choices=["dycheck", "kubric4d", "nsff", "video", "images"],
                    help="write the scene in this dataset layout (default: DyCheck iPhone)")
+    p.add_argument("--shape", default="arc", choices=SHAPES,
+                   help="arc: a handheld arc in a large room (default); room: inside a room near one wall; "
+                        "tabletop: objects on a table against a wall; orbit: the camera orbits the objects")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
 

@@ -86,9 +86,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from pastel_core.synth.generate import generate_scene
 
     work = work_dir_from_env(args.work)
-    scene = work / "scenes" / f"{args.scene_preset}-seed{args.seed}"
+    shape = "" if args.scene_shape == "arc" else f"-{args.scene_shape}"
+    scene = work / "scenes" / f"{args.scene_preset}{shape}-seed{args.seed}"
     if not scene.exists():
-        generate_scene(scene, args.scene_preset, args.seed)
+        generate_scene(scene, args.scene_preset, args.seed, shape=args.scene_shape)
         print(f"generated scene: {scene}")
     return _run_scene(args, scene, args.out or work / "runs" / scene.name)
 
@@ -161,10 +162,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
     from pastel_core.synth.generate import generate_scene
 
     if args.layout == "dycheck":
-        summary = generate_scene(args.out, args.preset, args.seed)
+        summary = generate_scene(args.out, args.preset, args.seed, shape=args.shape)
     else:
         with tempfile.TemporaryDirectory(dir=Path(args.out).resolve().parent, prefix=".synth-") as tmp:
-            summary = generate_scene(Path(tmp) / "dycheck", args.preset, args.seed)
+            summary = generate_scene(Path(tmp) / "dycheck", args.preset, args.seed, shape=args.shape)
             export_scene(Path(tmp) / "dycheck", args.out, args.layout)
             shutil.rmtree(Path(tmp) / "dycheck")
         summary = summary.model_copy(update={"out_dir": Path(args.out)})

@@ -41,7 +41,8 @@ def reconstruct_scene(
         source = describe_scene(scene)
         ingested = runner.run("ingest", ingest, source, params.ingest, store)
         scene_artifact = runner.run("estimate", estimate, ingested, params.estimate, store)
-        pano = runner.run("panorama", panorama, scene_artifact, params.panorama, store)
+        pano = runner.run("panorama", panorama, scene_artifact,
+                          params.panorama.for_directions(params.trajectory.num_directions), store)
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
         expanded = runner.run("expand", expand, scene_artifact, plan, params.expand, store)
         refined_videos = runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from pastel_core.errors import ConfigError
 from pastel_core.estimate.stage import EstimateConfig
@@ -42,6 +42,11 @@ class ReconstructParams(BaseModel):
     refine: RefineConfig = Field(default_factory=RefineConfig, description="Stage 6b: strategic supervision.")
     render: RenderConfig = Field(default_factory=RenderConfig, description="Stage 6c: renders and exports.")
     evaluate: EvaluateConfig = Field(default_factory=EvaluateConfig, description="Stage 7: evaluation protocol.")
+
+    @model_validator(mode="after")
+    def _alpha_resolvable(self) -> "ReconstructParams":
+        self.panorama.for_directions(self.trajectory.num_directions)  # alpha = 360 / M needs M >= 3
+        return self
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -83,6 +88,8 @@ def with_overrides(params: M, overrides: dict[str, Any], origin: str = "--set") 
         return type(params).model_validate(data)
     except ValidationError as exc:
         first = exc.errors()[0]
+        if not first["loc"]:  # a check across stages: the message names the keys
+            raise ConfigError(f"{origin}: {first['msg'].removeprefix('Value error, ')}") from None
         loc = ".".join(str(p) for p in first["loc"])
         raise ConfigError(f"{origin}: {loc}: {first['msg']} (got {first.get('input')!r})") from None
 

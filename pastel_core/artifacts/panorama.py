@@ -29,7 +29,7 @@ class PanoramaArtifact(BaseModel):
     """The panorama of the training frames about the spherical centre P^c."""
 
     model_config = _FROZEN
-    schema_version: Literal[1] = 1
+    schema_version: Literal[2] = 2
     scene_fingerprint: str = Field(description="Content digest of the scene the panorama was built from.")
     width_px: int = Field(gt=0, description="Panorama width w_p (360 degrees of longitude).")
     height_px: int = Field(gt=0, description="Panorama height h_p (180 degrees of latitude).")
@@ -40,6 +40,12 @@ class PanoramaArtifact(BaseModel):
     alpha_deg: float = Field(gt=0, description="Angular step of trajectory expansion alpha.")
     median_distance_m: float = Field(gt=0, description="median(|p - P^c|) over the points.")
     search_radius_m: float = Field(ge=0, description="R = median(|p - P^c|) tan(alpha / 2).")
+    omega: Literal["depth", "distance"] = Field(
+        description="Reading of Omega_R: depth (z >= z_t(P^c) + R) or distance (|p - P^c| >= R).")
+    omega_radius_m: float | None = Field(
+        ge=0, description="Radius Omega_R was built with: R, or R relaxed; null: no constraint (every point).")
+    omega_frames: int = Field(ge=0, description="Frames with at least one point in Omega_R (possible start cameras).")
+    omega_relaxed: str | None = Field(description="Why the radius is smaller than R; null when it is R.")
     rgb: ArtifactRef = Field(description="PNG uint8 [H, W, 3]: colour of the point nearest to P^c; 0 = unobserved.")
     distance_m: ArtifactRef = Field(description="npy float32 [H, W]: distance to P^c in metres; 0 = unobserved.")
     frame_count: ArtifactRef = Field(description="npy uint16 [H, W]: frames that observed the pixel.")

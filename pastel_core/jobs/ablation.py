@@ -42,9 +42,16 @@ VARIANTS: tuple[Variant, ...] = (
       for v in (0.0, 0.01, 0.05, 0.2)],
     *[Variant("pose noise", f"{v} deg", {"ingest.pose_noise_deg": float(v)} if v else {}, v == 0)
       for v in (0, 1, 5, 20)],
+    # The planner's readings of what the paper leaves open (docs/panorama-and-trajectories.md), one change each.
+    Variant("readings", "pastel's readings", {}, True),
+    Variant("readings", "alpha = 2 pi / M", {"panorama.alpha_deg": None}),
+    Variant("readings", "start at c_m", {"trajectory.source_schedule": "from-start"}),
+    Variant("readings", "Omega_R by distance", {"panorama.omega": "distance"}),
 )
 
 GROUPS: tuple[str, ...] = tuple(dict.fromkeys(v.group for v in VARIANTS))
+#: Groups of pastel's own (no table of the paper to compare with).
+OWN_GROUPS: tuple[str, ...] = ("readings",)
 #: Columns of the tables: (metric key, header).
 COLUMNS: tuple[tuple[str, str], ...] = (
     ("psnr", "PSNR"), ("ssim", "SSIM"), ("lpips", "LPIPS"), ("mpsnr", "mPSNR"), ("mssim", "mSSIM"),

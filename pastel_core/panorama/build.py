@@ -35,7 +35,9 @@ rightmost point, so the per-row extremes and a monotone chain over them
 
 Omega_R (the paper's "valid region", a reading of "a valid search radius
 constraint R based on the 3D scene depth" that keeps the start point "a safe
-distance from foreground objects"): the points of frame t at least R beyond
+distance from foreground objects"; ``panorama.omega`` has the other reading
+and the relaxation of R where a scene leaves the region empty): the points
+of frame t at least R beyond
 the spherical centre's depth in that frame, ``z >= z_t(P^c) + R`` with
 ``R = median(|p - P^c|) tan(alpha / 2)``: the background behind P^c. Nearer
 points (foreground between the camera and P^c, and the floor or walls beside
@@ -60,6 +62,7 @@ from pastel_core.geometry.equirect import pixel_solid_angles
 from pastel_core.geometry.se3 import camera_centers
 from pastel_core.panorama import kernels
 from pastel_core.panorama.frame import estimate_world_up, mean_viewing_direction, pano_from_world
+from pastel_core.panorama.omega import OmegaChoice, OmegaReading, choose_radius, frame_margins
 
 _F32 = torch.float32
 
@@ -86,7 +89,8 @@ class PanoramaBuild:
     hull_uv: np.ndarray  # [K, 2] int32 hull vertices of all frames, (col, row)
     hull_offsets: np.ndarray  # [T + 1] int64: frame t's hull is hull_uv[off[t]:off[t + 1]]
     median_distance_m: float
-    search_radius_m: float
+    search_radius_m: float  # R of the paper's formula
+    omega: OmegaChoice  # the radius used for Omega_R, after relaxation
     num_points: int
     observed_fraction: float  # solid-angle-weighted fraction of the sphere observed
     frames_spanning_half_width: int  # frames whose M_t hull spans more than half the width
@@ -151,13 +155,19 @@ def build_panorama(
     alpha_rad: float,
     chunk_points: int = 4_000_000,
     median_stride: int = 8,
+    omega: OmegaReading = OmegaReading.DEPTH,
+    omega_min_frames: int = 1,
 ) -> PanoramaBuild:
-    """The panorama of ``inputs`` at ``width x height`` (see the module docstring)."""
+    """The panorama of ``inputs`` at ``width x height`` (see the module docstring; Omega_R and its
+    relaxation: ``panorama.omega``)."""
     num_frames, img_h, img_w = inputs.depth_m.shape
     world_up = inputs.world_up if inputs.world_up is not None else estimate_world_up(inputs.cam_from_world)
     world_up = (world_up / world_up.norm()).to(torch.float64)
     centre, median, num_points = spherical_centre(inputs, near_fraction, chunk_points, median_stride)
     search_radius = median * math.tan(alpha_rad / 2)
+    margins = frame_margins(inputs.depth_m, inputs.cam_from_world, inputs.intrinsics, centre, omega,
+                            max(1, chunk_points // max(1, img_h * img_w)), median_stride)
+    choice = choose_radius(margins, search_radius, omega_min_frames, omega)
     pano_T = pano_from_world(centre, world_up, mean_viewing_direction(inputs.cam_from_world))
 
     # Per frame t: p_in_pano = z * (A_t [u, v, 1]) + b_t.
@@ -166,9 +176,13 @@ def build_panorama(
     A = (rot_pano @ inputs.cam_from_world[:, :3, :3].transpose(1, 2) @ inv_K).to(_F32)
     cam_centres = camera_centers(inputs.cam_from_world)
     b = ((cam_centres - centre) @ rot_pano.T).to(_F32)  # [T, 3]
-    centre_depth = (inputs.cam_from_world[:, :3, :3] @ centre + inputs.cam_from_world[:, :3, 3])[:, 2]  # [T]
-    # Omega_R: z >= depth of P^c + R; the floor keeps invalid (zero-depth) pixels out by itself.
-    omega_min = (centre_depth + search_radius).clamp_min(1e-6).to(_F32)
+    # Omega_R: z >= depth of P^c + R (or |p - P^c| >= R); the floor keeps invalid (zero-depth) pixels out.
+    if omega is OmegaReading.DEPTH:
+        centre_depth = (inputs.cam_from_world[:, :3, :3] @ centre + inputs.cam_from_world[:, :3, 3])[:, 2]  # [T]
+        radius = choice.radius_m if choice.radius_m is not None else -math.inf
+        omega_min = (centre_depth + radius).clamp_min(1e-6).to(_F32)
+    else:
+        omega_min = torch.full((num_frames,), choice.radius_m or 0.0, dtype=_F32)
     num_pix = img_h * img_w
     u_pix, v_pix = np.arange(img_w, dtype=np.float32), np.arange(img_h, dtype=np.float32)
     A_np, b_np, omega_np = A.numpy(), b.numpy(), omega_min.numpy()
@@ -178,8 +192,8 @@ def build_panorama(
     for t0, t1 in _frame_chunks(num_frames, num_pix, chunk_points):
         depth = _depth_chunk(inputs.depth_m, t0, t1)
         rgb = np.ascontiguousarray(inputs.rgb[t0:t1], dtype=np.uint8).reshape(t1 - t0, num_pix, 3)
-        kernels.project_frames(depth, rgb, A_np[t0:t1], b_np[t0:t1], omega_np[t0:t1], u_pix, v_pix, width, height,
-                               zbuffers, row_min[t0:t1], row_max[t0:t1], t0)
+        kernels.project_frames(depth, rgb, A_np[t0:t1], b_np[t0:t1], omega_np[t0:t1], omega is OmegaReading.DISTANCE,
+                               u_pix, v_pix, width, height, zbuffers, row_min[t0:t1], row_max[t0:t1], t0)
     rgb_pano = np.empty((height, width, 3), np.uint8)
     distance = np.empty((height, width), np.float32)
     frame_count = np.empty((height, width), np.uint16)
@@ -201,6 +215,6 @@ def build_panorama(
         centre_in_world=centre, world_up=world_up, pano_from_world=pano_T,
         rgb=rgb_pano, distance_m=distance, frame_count=frame_count,
         hull_uv=hull_uv, hull_offsets=offsets.astype(np.int64), median_distance_m=median,
-        search_radius_m=search_radius, num_points=num_points, observed_fraction=observed_fraction,
+        search_radius_m=search_radius, omega=choice, num_points=num_points, observed_fraction=observed_fraction,
         frames_spanning_half_width=spanning_half,
     )

@@ -142,8 +142,8 @@ def frame_far_sums(depth, u_pix, v_pix, near_fraction):
 
 @njit(parallel=True, nogil=True, cache=True)
 @no_type_check
-def project_frames(depth, rgb, A, b, omega_min, u_pix, v_pix, pano_w, pano_h, zbuffers, row_min, row_max,
-                   first_frame):
+def project_frames(depth, rgb, A, b, omega_min, omega_by_distance, u_pix, v_pix, pano_w, pano_h, zbuffers,
+                   row_min, row_max, first_frame):
     """Project a chunk of frames into the panorama and update its buffers.
 
     Per frame t of the chunk and valid pixel j: ``p = z (A_t [u, v, 1]) + b_t``
@@ -155,8 +155,9 @@ def project_frames(depth, rgb, A, b, omega_min, u_pix, v_pix, pano_w, pano_h, zb
     to the lower colour), and ``last frame << 32 | count`` (each pixel
     counted once per frame). Key and count share a cache line: as two
     arrays the scatter measured 25% slower. ``row_min/max[t]`` get each panorama row's extreme columns over
-    frame t's points with ``z >= omega_min[t]`` (Omega_R), ``W`` / ``-1``
-    where none. ``merge_blocks`` combines the blocks.
+    frame t's points in Omega_R: ``z >= omega_min[t]``, or ``|p| >= omega_min[t]``
+    with ``omega_by_distance``; ``W`` / ``-1`` where none. ``merge_blocks``
+    combines the blocks.
     """
     num_frames, num_pix = depth.shape
     width, height = u_pix.shape[0], v_pix.shape[0]
@@ -169,6 +170,7 @@ def project_frames(depth, rgb, A, b, omega_min, u_pix, v_pix, pano_w, pano_h, zb
         cols = np.empty(width, np.int32)
         rows = np.empty(width, np.int32)
         dist_bits = np.empty(width, np.int64)
+        omega_measure = np.empty(width, F32)
         for t in range(blk * per, min(num_frames, (blk + 1) * per)):
             a00, a01, a02 = A[t, 0, 0], A[t, 0, 1], A[t, 0, 2]
             a10, a11, a12 = A[t, 1, 0], A[t, 1, 1], A[t, 1, 2]
@@ -194,6 +196,7 @@ def project_frames(depth, rgb, A, b, omega_min, u_pix, v_pix, pano_w, pano_h, zb
                     cols[c] = max(min(np.int32(u_off + u_scale * _atan2(y, x)), pano_w - 1), 0)
                     rows[c] = max(min(np.int32(v_off + v_scale * _atan2(z, rho)), pano_h - 1), 0)
                     dist_bits[c] = np.int64(dist.view(np.int32)) << 32
+                    omega_measure[c] = dist if omega_by_distance else zd
                 # Row extremes stay in registers while consecutive points share a panorama row
                 # (updating row_min/max in memory per point made a store-to-load chain).
                 cur, lo, hi = -1, pano_w, -1
@@ -208,7 +211,7 @@ def project_frames(depth, rgb, A, b, omega_min, u_pix, v_pix, pano_w, pano_h, zb
                     zb[idx, 0] = min(key, zb[idx, 0])  # branch-free: the comparison mispredicts often
                     h = zb[idx, 1]
                     zb[idx, 1] = h if (h & _STAMP_MASK) == stamp else stamp | ((h & _COUNT_MASK) + 1)
-                    if zd >= om:
+                    if omega_measure[c] >= om:
                         if row != cur:
                             if cur >= 0:
                                 rmin[cur], rmax[cur] = min(rmin[cur], lo), max(rmax[cur], hi)

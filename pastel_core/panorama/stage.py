@@ -9,10 +9,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.models import MediaType, SceneArtifact, Sim3
 from pastel_core.artifacts.panorama import PanoramaArtifact, PanoramaStats, UpSource
-from pastel_core.errors import StageError
+from pastel_core.errors import ConfigError, StageError
 from pastel_core.fileio.images import write_png
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.panorama.build import PanoramaInputs, build_panorama
+from pastel_core.panorama.omega import OmegaReading
 
 
 class PanoramaConfig(BaseModel):
@@ -23,15 +24,34 @@ class PanoramaConfig(BaseModel):
     height_px: int = Field(2048, ge=8, le=16384, description="Panorama height h_p (paper: 2048).")
     near_fraction: float = Field(0.3, ge=0.0, lt=1.0,
                                  description="Nearest fraction of each frame's points dropped for P^c (paper: 30%).")
-    alpha_deg: float = Field(60.0, gt=0.0, lt=180.0,
-                             description="Angular step of trajectory expansion alpha; sets the search radius R. "
-                                         "Not given in the paper; 60 is TrajectoryCrafter's bound on target angles.")
+    alpha_deg: float | None = Field(60.0, gt=0.0, lt=180.0,
+                                    description="Angular step of trajectory expansion alpha; sets the search radius "
+                                                "R and the expansion step. Not given in the paper; 60 is "
+                                                "TrajectoryCrafter's bound on target angles; null: 360 / M, the "
+                                                "angle between neighbouring directions.")
+    omega: OmegaReading = Field(OmegaReading.DEPTH, description="Omega_R: 'depth' (z >= z_t(P^c) + R) or "
+                                                                "'distance' (|p - P^c| >= R).")
+    omega_min_frames: int = Field(1, ge=1, description="Relax R (R/2, R/4, R/8, 0, none) until this many frames "
+                                                       "have a point in Omega_R.")
     use_dataset_up: bool = Field(True, description="Use the dataset's up vector; else estimate it from the cameras.")
     chunk_points: int = Field(4_000_000, ge=10_000, description="Points processed at once (bounds memory).")
     median_stride: int = Field(8, ge=1, description="Pixel stride of the subsample the median distance is taken on.")
 
 
+    def for_directions(self, num_directions: int) -> "PanoramaConfig":
+        """This config with alpha resolved: ``alpha_deg=None`` reads alpha as 2 pi / M."""
+        if self.alpha_deg is not None:
+            return self
+        if num_directions < 3:
+            raise ConfigError(f"panorama.alpha_deg=null reads alpha as 360 / M, but trajectory.num_directions="
+                              f"{num_directions} gives {360 / num_directions:g} degrees: expected M >= 3")
+        return self.model_copy(update={"alpha_deg": 360.0 / num_directions})
+
+
 def build_panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: ArtifactStore) -> PanoramaArtifact:
+    """The panorama of the training frames (``cfg.alpha_deg`` resolved: ``PanoramaConfig.for_directions``)."""
+    if cfg.alpha_deg is None:
+        raise ConfigError("panorama.alpha_deg is null (360 / M): resolve it with PanoramaConfig.for_directions(M)")
     train = scene.splits["train"]
     if train.depth_m is None:
         raise StageError(f"scene {scene.source.name}: the panorama needs training depth, and the scene has none")
@@ -44,7 +64,7 @@ def build_panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: Artif
         world_up=torch.tensor(scene.world_up, dtype=torch.float64) if use_up else None,
     )
     built = build_panorama(inputs, cfg.width_px, cfg.height_px, cfg.near_fraction, math.radians(cfg.alpha_deg),
-                           cfg.chunk_points, cfg.median_stride)
+                           cfg.chunk_points, cfg.median_stride, cfg.omega, cfg.omega_min_frames)
     seconds = time.perf_counter() - start
     rot = built.pano_from_world[:3, :3]
     return PanoramaArtifact(
@@ -54,6 +74,8 @@ def build_panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: Artif
         pano_from_world=Sim3(scale=1.0, rotation=tuple(map(tuple, rot.tolist())),
                              translation=tuple(built.pano_from_world[:3, 3].tolist())),
         alpha_deg=cfg.alpha_deg, median_distance_m=built.median_distance_m, search_radius_m=built.search_radius_m,
+        omega=cfg.omega.value, omega_radius_m=built.omega.radius_m, omega_frames=built.omega.frames,
+        omega_relaxed=built.omega.relaxed,
         rgb=store.put_file(MediaType.PNG, lambda p: write_png(p, built.rgb), "panorama RGB uint8 [H, W, 3]"),
         distance_m=store.put_array(built.distance_m, "distance to P^c float32 [H, W], metres, 0 = unobserved"),
         frame_count=store.put_array(built.frame_count, "frames observing each pixel uint16 [H, W]"),

@@ -86,6 +86,13 @@ def _coverage_row(name: str, c) -> dict:
             "redundancy": f"{c.redundancy:.2f}", "iou": f"{c.mean_pairwise_iou:.3f}"}
 
 
+def _omega_fact(pano: PanoramaArtifact) -> str:
+    test = "z >= z(P^c) + r" if pano.omega == "depth" else "|p - P^c| >= r"
+    radius = "no constraint" if pano.omega_radius_m is None else f"{test}, r = {pano.omega_radius_m:.3f} m"
+    relaxed = f"; relaxed: {pano.omega_relaxed}" if pano.omega_relaxed else ""
+    return f"{radius}; {pano.omega_frames} frames can start a trajectory{relaxed}"
+
+
 def _panorama_section(run: RunFolder) -> Section:
     plan = run.manifest("trajectory", TrajectoryArtifact)
     pano = run.manifest("panorama", PanoramaArtifact)
@@ -96,6 +103,7 @@ def _panorama_section(run: RunFolder) -> Section:
                       facts={"panorama": f"{pano.width_px}x{pano.height_px} px", "up": pano.world_up_source.value,
                              "centre P^c (world, m)": ", ".join(f"{x:.3f}" for x in pano.centre_in_world),
                              "alpha": f"{pano.alpha_deg:g} deg", "search radius R": f"{pano.search_radius_m:.3f} m",
+                             "Omega_R": _omega_fact(pano),
                              "observed": f"{pano.stats.observed_fraction:.1%} of the sphere"})
     captions = {"panorama": "Panorama: input footprints, start cameras and trajectories",
                 "coverage": "Coverage: frames observing each pixel, and what the trajectories add",

@@ -14,6 +14,15 @@ class SynthPreset(enum.Enum):
     BENCH = "bench"  # DyCheck-iPhone-like portrait frames
 
 
+class SceneShape(enum.StrEnum):
+    """Where walls, objects and cameras sit (``synth.layouts``); every preset has every shape."""
+
+    ARC = "arc"  # a handheld arc around the middle of a large room
+    ROOM = "room"  # a room seen from inside near one wall; the back wall is the farthest surface
+    TABLETOP = "tabletop"  # objects on a table against a wall
+    ORBIT = "orbit"  # the camera orbits the objects over 120-160 degrees
+
+
 class SynthConfig(BaseModel):
     """All numbers of one synthetic scene except the seed."""
 
@@ -55,6 +64,7 @@ class SynthConfig(BaseModel):
     )
     fps: float = Field(..., gt=0.0, description="Frame rate written to extra.json.")
     chunk_rays: int = Field(..., ge=1024, description="Rays cast per chunk (bounds memory).")
+    shape: SceneShape = Field(SceneShape.ARC, description="Scene shape (``synth.layouts.shaped_config``).")
 
     @model_validator(mode="after")
     def _check(self) -> "SynthConfig":

@@ -24,9 +24,11 @@ from pastel_core.fileio import dycheck_writer as writer
 from pastel_core.fileio.dycheck_layout import item_id
 from pastel_core.geometry.camera import scale_intrinsics, scaled_image_size
 from pastel_core.geometry.conventions import SYNTH_WORLD_UP
+from pastel_core.geometry.se3 import camera_centers
 from pastel_core.synth.cameras import CameraRig, build_rig
-from pastel_core.synth.config import SynthConfig, SynthPreset, presets
+from pastel_core.synth.config import SceneShape, SynthConfig, SynthPreset, presets
 from pastel_core.synth.covisibility import EvalCovisibility, covisibility_masks
+from pastel_core.synth.layouts import draw_placement, shaped_config
 from pastel_core.synth.render import CameraRays, SceneShader, ViewRenderer
 from pastel_core.synth.scene import SynthScene, build_scene
 
@@ -45,6 +47,7 @@ class SynthSummary(BaseModel):
 
     out_dir: Path = Field(..., description="Scene root in the DyCheck iPhone layout.")
     preset: SynthPreset = Field(..., description="Preset the scene was generated with.")
+    shape: SceneShape = Field(..., description="Scene shape.")
     seed: int = Field(..., description="Seed of the scene.")
     num_train: int = Field(..., description="Training frames (camera 0).")
     num_val: int = Field(..., description="Validation frames (cameras 1 and 2).")
@@ -65,17 +68,30 @@ def _draw(cfg: SynthConfig, seed: int) -> tuple[SynthScene, CameraRig]:
     num_static = int(rng.integers(cfg.min_static_objects, cfg.max_static_objects + 1))
     num_moving = int(rng.integers(cfg.min_moving_objects, cfg.max_moving_objects + 1))
     azimuth = float(rng.uniform(0.0, 2.0 * math.pi))
+    placement = draw_placement(rng, cfg.shape, tuple(0.5 * s for s in cfg.room_size_m), azimuth)
     scene = build_scene(
         rng,
         room_size_m=cfg.room_size_m,
         num_frames=cfg.num_train_frames,
         num_static=num_static,
-        num_moving=num_moving,
-        camera_azimuth_rad=azimuth,
+        num_moving=min(num_moving, placement.max_moving or num_moving),
+        placement=placement,
         lattice_size=cfg.lattice_size,
     )
-    rig = build_rig(np.random.default_rng(camera_seq), cfg, scene.lookat_m, azimuth)
+    rig = build_rig(np.random.default_rng(camera_seq), cfg, scene.lookat_m, placement.camera_azimuth_rad)
+    _check_inside(scene, rig, cfg, seed)
     return scene, rig
+
+
+def _check_inside(scene: SynthScene, rig: CameraRig, cfg: SynthConfig, seed: int) -> None:
+    """Every camera stands inside the room, 0.2 m from its walls, floor and ceiling."""
+    lo, hi = scene.room_bounds_m()
+    cams = torch.cat([rig.train_cam_from_world, rig.val_cam_from_world, rig.beyond_cam_from_world])
+    centres = camera_centers(cams)
+    outside = ((centres < lo + 0.2) | (centres > hi - 0.2)).any(-1)
+    if outside.any():
+        raise RuntimeError(f"synth shape {cfg.shape.value} seed {seed}: {int(outside.sum())} cameras stand outside "
+                           f"the room (first at {centres[outside][0].tolist()}); the shape's ranges do not fit")
 
 
 def _render_train(
@@ -159,6 +175,7 @@ def generate_scene(
     preset: SynthPreset | str = "tiny",
     seed: int = 0,
     *,
+    shape: SceneShape | str = SceneShape.ARC,
     config: SynthConfig | None = None,
 ) -> SynthSummary:
     """Generate one synthetic scene into ``out_dir`` (DyCheck iPhone layout).
@@ -167,14 +184,15 @@ def generate_scene(
         out_dir: scene root; must not exist or be an empty folder.
         preset: ``tiny`` (tests), ``demo`` or ``bench``.
         seed: scene seed; the same seed gives byte-identical files.
-        config: overrides the preset's numbers (the preset name is still recorded).
+        shape: ``arc``, ``room``, ``tabletop`` or ``orbit`` (``synth.layouts``).
+        config: overrides the preset's and shape's numbers (their names are still recorded).
 
     Raises:
         FileExistsError: if ``out_dir`` exists and is not empty.
     """
     start = time.perf_counter()
     preset = SynthPreset(preset)
-    cfg = presets[preset] if config is None else config
+    cfg = shaped_config(presets[preset], shape) if config is None else config
     out_dir = Path(out_dir)
     scene, rig = _draw(cfg, seed)
     shader = SceneShader(scene)
@@ -260,10 +278,11 @@ def generate_scene(
                 "duration_s": cfg.num_train_frames / cfg.fps,
             },
         )
-    log.info("synth %s seed %d written to %s in %.1f s", preset.value, seed, out_dir, seconds)
+    log.info("synth %s %s seed %d written to %s in %.1f s", preset.value, cfg.shape.value, seed, out_dir, seconds)
     return SynthSummary(
         out_dir=out_dir,
         preset=preset,
+        shape=cfg.shape,
         seed=seed,
         num_train=len(train_items),
         num_val=len(val_items),

@@ -19,6 +19,7 @@ from jaxtyping import Bool, Float, Int
 from torch import Tensor
 
 from pastel_core.geometry.se3 import axis_angle_to_rotmat, make_transform, se3_inverse
+from pastel_core.synth.layouts import Placement, Table
 from pastel_core.synth.shapes import ShapeKind
 from pastel_core.synth.textures import Material, MaterialTable, make_lattice, odd_tile
 
@@ -184,7 +185,8 @@ def _room_materials(rng: np.random.Generator, half: tuple[float, float, float]) 
     return tuple(out)
 
 
-def _moving_objects(rng: np.random.Generator, count: int, lookat: np.ndarray) -> list[SceneObject]:
+def _moving_objects(rng: np.random.Generator, count: int, lookat: np.ndarray, placement: Placement,
+                    room_half: tuple[float, float, float]) -> list[SceneObject]:
     objects: list[SceneObject] = []
     u = torch.linspace(0.0, 1.0, 65, dtype=_F64)
     centres: list[tuple[np.ndarray, float]] = []  # sampled paths [65, 3] and bounds of accepted objects
@@ -199,12 +201,12 @@ def _moving_objects(rng: np.random.Generator, count: int, lookat: np.ndarray) ->
             )
             # One lane per object around the look-at point, so paths rarely cross.
             azimuth = lane0 + 2.0 * math.pi * k / count + rng.uniform(-0.4, 0.4)
-            radius = rng.uniform(0.0, 0.4) if count == 1 else rng.uniform(0.45, 0.7)
-            reach = 0.4 if count == 1 else 0.25
+            radius = placement.moving_reach * (rng.uniform(0.0, 0.4) if count == 1 else rng.uniform(0.45, 0.7))
+            reach = placement.moving_reach * (0.4 if count == 1 else 0.25)
             base = lookat + np.array(
                 [
                     radius * math.cos(azimuth),
-                    rng.uniform(0.55, 1.05) - lookat[1],
+                    rng.uniform(*placement.moving_height_m) - lookat[1],
                     radius * math.sin(azimuth),
                 ]
             )
@@ -224,8 +226,11 @@ def _moving_objects(rng: np.random.Generator, count: int, lookat: np.ndarray) ->
             )
             path = motion.world_from_object(u)[:, :3, 3].numpy()
             bound = float(np.linalg.norm(half)) if kind == ShapeKind.BOX else half[0]
-            if path[:, 1].min() - bound < 0.05:
+            floor = placement.table.top_m if placement.table is not None else 0.0
+            if path[:, 1].min() - bound < floor + 0.05:
                 continue
+            if (np.abs(path[:, [0, 2]]).max(0) + bound > np.array(room_half)[[0, 2]] - 0.05).any():
+                continue  # through a wall
             if any(np.linalg.norm(path - other, axis=-1).min() < bound + r + 0.08 for other, r in centres):
                 continue
             tile = tuple(odd_tile(h, 0.12) for h in half) if kind == ShapeKind.BOX else (0.13, 0.13, 0.13)
@@ -245,6 +250,7 @@ def _static_objects(
     away_azimuth: float,
     room_half: tuple[float, float, float],
     avoid: list[tuple[np.ndarray, float]],
+    placement: Placement,
 ) -> list[SceneObject]:
     objects: list[SceneObject] = []
     placed = list(avoid)  # (points [P, 3], bounding radius)
@@ -267,8 +273,8 @@ def _static_objects(
                     float(rng.uniform(0.2, 0.42)),
                 )
                 height = half[1]
-            azimuth = away_azimuth + rng.uniform(-1.0, 1.0) * math.radians(100.0)
-            dist = rng.uniform(1.35, 2.3)
+            azimuth = away_azimuth + rng.uniform(-1.0, 1.0) * placement.static_spread_rad
+            dist = rng.uniform(*placement.static_distance_m)
             centre = lookat + np.array([dist * math.cos(azimuth), 0.0, dist * math.sin(azimuth)])
             centre[1] = height
             bound = float(np.linalg.norm(half)) if kind == ShapeKind.BOX else radius
@@ -289,6 +295,38 @@ def _static_objects(
     return objects
 
 
+def _table_objects(rng: np.random.Generator, count: int, table: Table,
+                   avoid: list[tuple[np.ndarray, float]]) -> list[SceneObject]:
+    """The table (static object 0) and ``count - 1`` small boxes and spheres standing on its top."""
+    top = table.top_m
+    material = _material(rng, "static_0_table", tuple(odd_tile(h, 0.2) for h in table.half_extent_m), (2.0, 4.0))
+    pose = make_transform(torch.eye(3, dtype=_F64), torch.tensor(table.centre_m, dtype=_F64))
+    objects = [SceneObject("static_0", ShapeKind.BOX, table.half_extent_m, material,
+                           tuple(map(tuple, pose.tolist())), None)]
+    placed = list(avoid)
+    for k in range(1, count):
+        for _ in range(500):
+            kind = ShapeKind.SPHERE if rng.random() < 0.4 else ShapeKind.BOX
+            half = ((float(rng.uniform(0.07, 0.13)),) * 3 if kind == ShapeKind.SPHERE
+                    else tuple(float(v) for v in rng.uniform(0.06, 0.14, 3)))
+            room_for = [table.half_extent_m[i] - half[i] - 0.02 for i in (0, 2)]
+            centre = np.array(table.centre_m) + np.array([rng.uniform(-room_for[0], room_for[0]), 0.0,
+                                                          rng.uniform(-room_for[1], room_for[1])])
+            centre[1] = top + half[1]
+            bound = float(np.linalg.norm(half)) if kind == ShapeKind.BOX else half[0]
+            if any(np.linalg.norm(pts - centre, axis=-1).min() < bound + r + 0.03 for pts, r in placed):
+                continue
+            tile = tuple(odd_tile(h, 0.08) for h in half) if kind == ShapeKind.BOX else (0.08, 0.08, 0.08)
+            material = _material(rng, f"static_{k}_{kind.name.lower()}", tile, (4.0, 8.0))
+            pose = make_transform(torch.eye(3, dtype=_F64), torch.tensor(centre, dtype=_F64))
+            objects.append(SceneObject(f"static_{k}", kind, half, material, tuple(map(tuple, pose.tolist())), None))
+            placed.append((centre[None], bound))
+            break
+        else:
+            raise RuntimeError(f"could not place object {k} on the table without collisions")
+    return objects
+
+
 def build_scene(
     rng: np.random.Generator,
     *,
@@ -296,19 +334,27 @@ def build_scene(
     num_frames: int,
     num_static: int,
     num_moving: int,
-    camera_azimuth_rad: float,
+    placement: Placement,
     lattice_size: int,
 ) -> SynthScene:
     """Draw the room, objects and light. Static objects stand on the far side
-    of the look-at point as seen from ``camera_azimuth_rad`` (the direction,
-    in the xz plane, from the look-at point towards the training cameras)."""
+    of the look-at point as seen from ``placement.camera_azimuth_rad`` (the
+    direction, in the xz plane, from the look-at point towards the training
+    cameras), or on the placement's table."""
     half = tuple(0.5 * float(s) for s in room_size_m)
     room_center = (0.0, half[1], 0.0)
-    lookat = np.array([rng.uniform(-0.4, 0.4), rng.uniform(0.6, 0.9), rng.uniform(-0.4, 0.4)])
-    moving = _moving_objects(rng, num_moving, lookat)
+    if placement.lookat_m is None:
+        lookat = np.array([rng.uniform(-0.4, 0.4), rng.uniform(0.6, 0.9), rng.uniform(-0.4, 0.4)])
+    else:
+        lookat = np.array(placement.lookat_m)
+    moving = _moving_objects(rng, num_moving, lookat, placement, half)
     u = torch.linspace(0.0, 1.0, 65, dtype=_F64)
     avoid = [(m.motion.world_from_object(u)[:, :3, 3].numpy(), m.bound_radius_m) for m in moving]
-    static = _static_objects(rng, num_static, lookat, camera_azimuth_rad + math.pi, half, avoid)
+    if placement.table is not None:
+        static = _table_objects(rng, num_static, placement.table, avoid)
+    else:
+        static = _static_objects(rng, num_static, lookat, placement.camera_azimuth_rad + math.pi, half, avoid,
+                                 placement)
     light_azimuth = rng.uniform(0.0, 2.0 * math.pi)
     key = np.array([0.6 * math.cos(light_azimuth), 1.0, 0.6 * math.sin(light_azimuth)])
     fill = np.array([-key[0], 0.3, -key[2]])

@@ -24,6 +24,7 @@ from pastel_core.trajectory.config import SourceSchedule
 from pastel_core.trajectory.plan import (
     PanoramaGeometry,
     PlannedTrajectory,
+    camera_frames,
     directions,
     interpolate_trajectory,
     source_schedule,
@@ -67,6 +68,6 @@ def random_cartesian(
         centre_t = camera_centers(cam_from_world[t])
         target = look_at(centre_t + _chord(centre_t, geo) * direction, geo.centre_in_world, geo.world_up)
         frames = source_schedule(num_frames, num_steps, schedule, t)
-        out.append(PlannedTrajectory((math.nan, math.nan), t, interpolate_trajectory(cam_from_world, target, frames),
-                                     frames, t))
+        poses = interpolate_trajectory(cam_from_world, target, camera_frames(frames, schedule, t))
+        out.append(PlannedTrajectory((math.nan, math.nan), t, poses, frames, t))
     return out

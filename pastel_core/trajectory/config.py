@@ -12,8 +12,11 @@ class TrajectoryMethod(enum.StrEnum):
 
 
 class SourceSchedule(enum.StrEnum):
-    VIDEO = "video"  # step l shows frame round(l (T - 1) / (L - 1)): the whole video plays along the trajectory
-    START = "start"  # every step shows the start frame (time frozen, "bullet time")
+    """Which input frame step l shows, and whose camera Eq. 7 interpolates from (``trajectory.plan``)."""
+
+    VIDEO = "video"  # frame round(l (T - 1) / (L - 1)), from that frame's own camera: the video plays from frame 0
+    FROM_START = "from-start"  # from c_m's camera; the video plays from c_m's time, back from the last frame
+    START = "start"  # every step shows c_m, from c_m's camera (time frozen, "bullet time")
 
 
 class TrajectoryConfig(BaseModel):

@@ -18,13 +18,21 @@
    at the start camera's distance from P^c, opposite the moved view point,
    and looks at P^c with the world up: its view has moved by alpha along d_m,
    beyond the edge of what the start camera saw.
-4. Eq. 7, read as: step l = 0..L-1 shows source frame ``t_l`` (``video``
-   schedule: ``round(l (T - 1) / (L - 1))``, the whole video plays once; or
-   ``start``: always c_m), and its camera interpolates between frame t_l's
-   own camera and the novel camera with ``theta_l = l / (L - 1)``: SLERP of the
-   rotation, linear in the camera centre (the paper's ``t`` read as position).
-   Step 0 is an input camera (its warp is the input frame itself); the last
-   step is the novel camera.
+4. Eq. 7: step l = 0..L-1 shows source frame ``t_l`` and its camera
+   interpolates between an input camera and the novel camera with
+   ``theta_l = l / (L - 1)``: SLERP of the rotation, linear in the camera
+   centre (the paper's ``t`` read as position). Two readings of which input
+   camera (``SourceSchedule``):
+   * ``video``: frame t_l's own camera, ``t_l = round(l (T - 1) / (L - 1))``:
+     the whole video plays once from frame 0, and every trajectory starts at
+     frame 0's camera.
+   * ``from-start``: c_m's camera ("the trajectory begins at the edge of the
+     visible region"); the video plays from c_m's time at the same rate,
+     ``c_m + round(l (T - 1) / (L - 1))``, and back from the last frame
+     (reflected), so consecutive steps stay one frame step apart.
+   * ``start``: c_m's camera and always frame c_m (time frozen).
+   Step 0 is an input camera (its warp is the input frame itself under
+   ``video`` and ``start``); the last step is the novel camera.
 """
 
 import math
@@ -107,7 +115,17 @@ def source_schedule(num_frames: int, num_steps: int, schedule: SourceSchedule, s
     """``t_l`` for l = 0..L-1 (step 4)."""
     if schedule is SourceSchedule.START:
         return (start,) * num_steps
-    return tuple(int(round(step * (num_frames - 1) / (num_steps - 1))) for step in range(num_steps))
+    offsets = [int(round(step * (num_frames - 1) / (num_steps - 1))) for step in range(num_steps)]
+    if schedule is SourceSchedule.VIDEO:
+        return tuple(offsets)
+    last = num_frames - 1
+    period = max(1, 2 * last)
+    return tuple(last - abs(last - (start + o) % period) for o in offsets)  # reflected at the last frame
+
+
+def camera_frames(frames: tuple[int, ...], schedule: SourceSchedule, start: int) -> tuple[int, ...]:
+    """Whose camera each step interpolates from (step 4): frame t_l's (``video``) or c_m's."""
+    return frames if schedule is SourceSchedule.VIDEO else (start,) * len(frames)
 
 
 def interpolate_trajectory(
@@ -132,6 +150,6 @@ def plan_panorama(
         c_m = start_frame(geo.hulls, d, geo.width, geo.height)
         target = novel_camera(cam_from_world[c_m], geo, d)
         frames = source_schedule(len(cam_from_world), num_steps, schedule, c_m)
-        out.append(PlannedTrajectory((float(d[0]), float(d[1])), c_m,
-                                     interpolate_trajectory(cam_from_world, target, frames, align), frames, c_m))
+        poses = interpolate_trajectory(cam_from_world, target, camera_frames(frames, schedule, c_m), align)
+        out.append(PlannedTrajectory((float(d[0]), float(d[1])), c_m, poses, frames, c_m))
     return out

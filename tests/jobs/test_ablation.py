@@ -4,15 +4,23 @@ import pytest
 
 from pastel_core.artifacts.jobs import AblationRow, SceneStatus
 from pastel_core.errors import ConfigError
-from pastel_core.jobs.ablation import GROUPS, VARIANTS, ablation_markdown, orderings, paper_row, select_variants
+from pastel_core.jobs.ablation import (
+    GROUPS,
+    OWN_GROUPS,
+    VARIANTS,
+    ablation_markdown,
+    orderings,
+    paper_row,
+    select_variants,
+)
 from pastel_core.params import ReconstructParams, with_overrides
 
 
 def test_every_variant_is_valid_and_has_its_paper_row():
     for v in VARIANTS:
         with_overrides(ReconstructParams(), v.overrides)
-        assert paper_row(v), (v.group, v.name)
-    assert GROUPS == ("components", "M", "L", "epsilon", "depth noise", "pose noise")
+        assert bool(paper_row(v)) == (v.group not in OWN_GROUPS), (v.group, v.name)
+    assert GROUPS == ("components", "M", "L", "epsilon", "depth noise", "pose noise", "readings")
     # one default row per table, and it changes nothing
     for group in GROUPS:
         defaults = [v for v in VARIANTS if v.group == group and v.default]

@@ -69,3 +69,13 @@ def test_every_leaf_field_is_described():
     keys = [k for k, _, _ in rows]
     assert "refine.unreliable_ssim" in keys and "ingest.pose_noise_deg" in keys
     assert all(desc for _, _, desc in rows), [k for k, _, d in rows if not d]
+
+
+def test_alpha_read_as_two_pi_over_m_follows_m_and_small_m_is_refused_before_any_work():
+    params = with_overrides(ReconstructParams(), {"panorama.alpha_deg": None})
+    assert params.panorama.for_directions(8).alpha_deg == 45.0
+    assert with_overrides(params, {"trajectory.num_directions": 3}).panorama.for_directions(3).alpha_deg == 120.0
+    assert ReconstructParams().panorama.for_directions(2).alpha_deg == 60.0  # a number stays a number
+    with pytest.raises(ConfigError, match="num_directions=2 gives 180 degrees: expected M >= 3") as err:
+        with_overrides(params, {"trajectory.num_directions": 2})
+    assert "got {" not in str(err.value)  # the message names the keys, not the whole config

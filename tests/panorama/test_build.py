@@ -12,6 +12,7 @@ from pastel_core.geometry.camera import backproject_depth
 from pastel_core.geometry.equirect import angles_from_points, uv_from_angles
 from pastel_core.geometry.se3 import se3_inverse, transform_points
 from pastel_core.panorama.build import PanoramaInputs, build_panorama, spherical_centre
+from pastel_core.panorama.omega import OmegaReading
 from tests.helpers.panorama import F64, UP, panorama_inputs
 
 
@@ -55,12 +56,14 @@ def test_centre_ignores_the_near_30_percent():
     assert torch.allclose(centre, far.mean(0), atol=1e-5)
 
 
+@pytest.mark.parametrize("omega", list(OmegaReading))
 @pytest.mark.parametrize("chunk_points", [300, 400, 10_000])  # 1 frame per chunk; 2, 2, 1 frames; all at once
-def test_build_matches_a_plain_reference(chunk_points):
+def test_build_matches_a_plain_reference(chunk_points, omega):
     inp = panorama_inputs()
     W = H = 64
     alpha = math.radians(60)
-    out = build_panorama(inp, W, H, 0.3, alpha, chunk_points=chunk_points)
+    out = build_panorama(inp, W, H, 0.3, alpha, chunk_points=chunk_points, omega=omega)
+    assert out.omega.radius_m == out.search_radius_m and out.omega.relaxed is None  # nothing to relax here
     # Reference: every point, in plain loops.
     centre = out.centre_in_world
     pts = _world_points(inp)
@@ -83,8 +86,12 @@ def test_build_matches_a_plain_reference(chunk_points):
                 dist_ref[r, c], rgb_ref[r, c] = d, colours[j]
         centre_depth = float(transform_points(inp.cam_from_world[t], centre[None])[0, 2])
         z = torch.from_numpy(inp.depth_m[t]).reshape(-1)[valid]
-        omega = z >= max(0.0, centre_depth + out.search_radius_m)  # Omega_R: R beyond P^c's depth
-        cand = torch.stack([col[omega], row[omega]], -1).numpy().astype(np.int32)
+        if omega is OmegaReading.DEPTH:
+            inside = z >= max(0.0, centre_depth + out.search_radius_m)  # Omega_R: R beyond P^c's depth
+        else:
+            inside = dist >= out.search_radius_m  # Omega_R: R from P^c
+        omega_points = inside
+        cand = torch.stack([col[omega_points], row[omega_points]], -1).numpy().astype(np.int32)
         hulls_ref.append(cv2.convexHull(cand).reshape(-1, 2) if len(cand) else cand)
     np.testing.assert_allclose(out.distance_m, dist_ref, rtol=1e-6)  # float32 against float64
     np.testing.assert_array_equal(out.rgb, rgb_ref)

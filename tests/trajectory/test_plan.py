@@ -129,6 +129,33 @@ def test_source_schedules():
     video = source_schedule(10, 49, SourceSchedule.VIDEO, 3)
     assert video[0] == 0 and video[-1] == 9 and list(video) == sorted(video) and len(video) == 49
     assert source_schedule(10, 49, SourceSchedule.START, 3) == (3,) * 49
+    for start in (0, 3, 9):
+        played = source_schedule(10, 49, SourceSchedule.FROM_START, start)
+        assert played[0] == start and len(played) == 49 and all(0 <= t <= 9 for t in played)
+        steps = np.abs(np.diff(played))
+        assert steps.max() <= 1  # 49 steps over 9 frame steps: never a jump, at the last frame it turns back
+        turn = next((i for i in range(48) if played[i + 1] < played[i]), None)
+        if turn is not None:
+            assert played[turn] == 9 and list(played[:turn + 1]) == sorted(played[:turn + 1])
+    assert source_schedule(10, 49, SourceSchedule.FROM_START, 0) == video  # from frame 0 it is the video
+    assert source_schedule(1, 5, SourceSchedule.FROM_START, 0) == (0,) * 5
+
+
+def test_from_start_trajectories_begin_at_the_chosen_camera():
+    """Eq. 7 read from c_m's own pose: step 0 is c_m's camera, the video plays from c_m's time."""
+    cams = _cameras()
+    hulls = [np.array([[1000 + 40 * t, 500], [1010 + 40 * t, 520], [990 + 40 * t, 530]], np.int32) for t in range(5)]
+    geo = _geometry(hulls)
+    video = plan_panorama(cams, geo, 4, 9, SourceSchedule.VIDEO)
+    from_start = plan_panorama(cams, geo, 4, 9, SourceSchedule.FROM_START)
+    for v, p in zip(video, from_start, strict=True):
+        assert p.start_frame == v.start_frame and p.source_frames[0] == p.start_frame
+        assert torch.allclose(p.cam_from_world[0], cams[p.start_frame], atol=1e-12)
+        assert torch.allclose(p.cam_from_world[-1], v.cam_from_world[-1], atol=1e-12)  # the same novel camera
+        # Every step lies on the path from c_m's camera to the novel camera: its centre on the segment.
+        c0, c1 = camera_centers(p.cam_from_world[0]), camera_centers(p.cam_from_world[-1])
+        for k, centre in enumerate(camera_centers(p.cam_from_world)):
+            assert torch.allclose(centre, c0 + (c1 - c0) * k / 8, atol=1e-9)
 
 
 def test_plan_starts_at_input_cameras_and_ends_at_the_novel_camera():

@@ -3,13 +3,15 @@ scene (a panning video): the Omega_R reading keeps every M_t hull narrower
 than half the panorama, and the horizontal searches of Eq. 6 pick the two
 ends of the pan."""
 
+import pytest
 import torch
 
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.geometry.se3 import camera_centers
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
+from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage, load_hulls
 from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
+from pastel_core.synth.generate import generate_scene
 from pastel_core.trajectory.config import TrajectoryConfig
 from pastel_core.trajectory.stage import plan_trajectories_stage
 
@@ -34,3 +36,24 @@ def test_stages_on_a_panning_video(tiny_scene, tmp_path):
     for report in (traj.coverage, *traj.baseline_coverage.values()):
         assert 0 < report.new_fraction <= 1 - report.observed_fraction + 1e-9
     assert set(traj.figures) == {"panorama", "coverage", "top_view"}
+
+
+@pytest.fixture(scope="module")
+def room_scene(tmp_path_factory):
+    """Tiny room, seed 4: the spherical centre lands less than R in front of the back wall in every frame."""
+    root = tmp_path_factory.mktemp("room") / "room-seed4"
+    generate_scene(root, "tiny", 4, shape="room")
+    return root
+
+
+def test_a_room_whose_back_wall_lies_within_r_still_gets_its_trajectories(room_scene, tmp_path):
+    store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
+    scene = ingest_scene(describe_scene(room_scene), IngestConfig(splits=("train",)), store)
+    panorama = build_panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
+    assert panorama.omega_relaxed.startswith("0 of 12 frames")
+    assert panorama.omega_radius_m is None or panorama.omega_radius_m < panorama.search_radius_m
+    traj = plan_trajectories_stage(scene, panorama, TrajectoryConfig(compare_baselines=False), store)
+    assert len(traj.trajectories) == 8
+    hulls = load_hulls(panorama, store)
+    assert sum(len(h) > 0 for h in hulls) == panorama.omega_frames >= 1
+    assert all(len(hulls[t.start_frame]) > 0 for t in traj.trajectories)

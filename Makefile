@@ -19,8 +19,11 @@ install: $(STAMP) system-deps
 system-deps:
 	@scripts/system-deps.sh
 
+# The demo scene at the default preset, then a small room seen from near one wall (its report page shows the
+# search radius R relaxed: no point lies R behind the spherical centre).
 demo: install
 	$(BIN)/pastel demo
+	$(BIN)/pastel demo --scene-preset tiny --scene-shape room --seed 4 --preset smoke
 
 # The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 10 min on 2 cores).
 test: install

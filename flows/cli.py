@@ -9,7 +9,7 @@
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--shape room, --layout video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
-    pastel bench {synth,panorama,coverage,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON)
+    pastel bench {synth,panorama,coverage,readings,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
 (repeatable; ``pastel run --help`` lists every key). Prefect is configured (offline, quiet, embedded
@@ -22,7 +22,8 @@ import sys
 from pathlib import Path
 
 SHAPES = ("arc", "room", "tabletop", "orbit")
-BENCHES = ("synth", "panorama", "coverage", "warp", "prior", "raster", "pipeline", "estimate", "reliability")
+BENCHES = ("synth", "panorama", "coverage", "readings", "warp", "prior", "raster", "pipeline", "estimate",
+           "reliability")
 
 
 def _params_epilog() -> str:
@@ -162,7 +163,11 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON (always on; kept for symmetry)")
     p.add_argument("--presets", nargs="+", default=None, help="synth: presets to time (default: tiny demo bench); "
                                                               "coverage: presets measured (default: tiny demo)")
-    p.add_argument("--seeds", type=int, default=5, help="coverage: seeds 0..N-1 of each preset (default 5)")
+    p.add_argument("--seeds", type=int, default=5, help="coverage: seeds 0..N-1 of each preset; readings: of the "
+                                                        "arc shape (default 5)")
+    p.add_argument("--shapes", nargs="+", default=None, choices=SHAPES[1:],
+                   help="readings: the other scene shapes (default: room tabletop orbit)")
+    p.add_argument("--shape-seeds", type=int, default=1, help="readings: seeds 0..N-1 of each other shape (default 1)")
     p.add_argument("--scene", type=Path, default=None, help="the scene to run on (default: generated)")
     p.add_argument("--work", type=Path, default=None, help="pipeline, reliability: work folder (default: a "
                                                            "temporary one)")

@@ -232,6 +232,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     elif args.name == "coverage":
         from bench.coverage import bench_coverage
         result = bench_coverage(args.presets or ["tiny", "demo"], args.seeds)
+    elif args.name == "readings":
+        from bench.readings import bench_readings
+        result = bench_readings((args.presets or ["demo"])[0], args.seeds, args.shapes, args.shape_seeds, args.work)
     elif args.name == "raster":
         from bench.raster import bench_raster
         result = bench_raster()

@@ -1,0 +1,85 @@
+"""``pastel bench readings``: the planner's readings of what the paper leaves
+open (alpha, where a trajectory starts, Omega_R), decided on rendered quality.
+
+On generated scenes (``--presets``, default demo: seeds ``0..--seeds-1`` of the
+``arc`` shape and ``0..--shape-seeds-1`` of every other ``--shapes``), the
+``readings`` ablation group (``pastel_core.jobs.ablation``) runs the whole
+pipeline at the default preset once per reading, all on one store: the stages
+a reading does not change are cache hits (the fit of the input video is
+shared). Reported per reading and scene shape: mean, standard deviation,
+minimum and maximum of the beyond split's ``psnr_unseen`` (the metric the
+readings are decided on), and of each scene's difference to pastel's current
+readings (paired, so the scene's own difficulty cancels). A ``--work``
+folder keeps the store: a second call only scores again.
+"""
+
+import os
+import statistics
+from pathlib import Path
+
+from pastel_core.artifacts.jobs import AblationTable, SceneStatus
+from pastel_core.jobs.ablation import select_variants
+
+METRIC = "beyond_psnr_unseen"
+GROUP = "readings"
+
+
+def _stats(values: list[float]) -> dict:
+    if not values:
+        return {"n": 0}
+    return {"n": len(values), "mean": statistics.fmean(values),
+            "std": statistics.stdev(values) if len(values) > 1 else 0.0, "min": min(values), "max": max(values)}
+
+
+def summarise(tables: dict[str, tuple[str, AblationTable]], metric: str = METRIC) -> dict:
+    """``{scene: (shape, table)}`` -> per reading: the metric and its paired difference to the default row, per
+    shape and over all scenes, and the number of scenes where the reading beats the default."""
+    variants = select_variants((GROUP,))
+    default = next(v.name for v in variants if v.default)
+    shapes = sorted({shape for shape, _ in tables.values()})
+    out = {"metric": metric, "default": default, "readings": {}}
+    for variant in variants:
+        per_shape: dict[str, dict] = {}
+        values, deltas = {s: [] for s in ["all", *shapes]}, {s: [] for s in ["all", *shapes]}
+        for shape, table in tables.values():
+            rows = {r.variant: r for r in table.rows if r.status is SceneStatus.COMPLETED and metric in r.metrics}
+            if variant.name not in rows or default not in rows:
+                continue
+            value, base = rows[variant.name].metrics[metric], rows[default].metrics[metric]
+            for key in ("all", shape):
+                values[key].append(value)
+                deltas[key].append(value - base)
+        for key in values:
+            per_shape[key] = {metric: _stats(values[key]), "minus_default": _stats(deltas[key]),
+                              "beats_default": sum(d > 0 for d in deltas[key])}
+        out["readings"][variant.name] = {"overrides": variant.overrides, "shapes": per_shape}
+    return out
+
+
+def bench_readings(preset: str = "demo", seeds: int = 5, shapes: list[str] | None = None, shape_seeds: int = 1,
+                   work: Path | None = None) -> dict:
+    import tempfile
+
+    shapes = shapes or ["room", "tabletop", "orbit"]
+    work = Path(work or tempfile.mkdtemp(prefix="pastel-bench-readings-")).resolve()
+    if "PREFECT_API_URL" not in os.environ:
+        os.environ["PREFECT_HOME"] = str(work / "prefect")  # a fresh embedded server, not the caller's
+    from flows.environment import configure_prefect
+
+    configure_prefect(work)
+    from flows.ablate import ablate
+    from pastel_core.fileio.store import StoreSpec
+    from pastel_core.synth.generate import generate_scene
+
+    scenes = [("arc", s) for s in range(seeds)] + [(shape, s) for shape in shapes for s in range(shape_seeds)]
+    tables = {}
+    for shape, seed in scenes:
+        name = f"{preset}-{shape}-seed{seed}"
+        scene = work / "scenes" / name
+        if not scene.exists():
+            generate_scene(scene, preset, seed, shape=shape)
+        tables[name] = (shape, ablate(scene=scene, out=work / "runs" / name, store=StoreSpec(root=work / "store"),
+                                      groups=(GROUP,)))
+    return {"preset": preset, "work": str(work), "scenes": {name: {"shape": shape, "rows": {
+        r.variant: r.metrics.get(METRIC) for r in table.rows}} for name, (shape, table) in tables.items()},
+        **summarise(tables)}

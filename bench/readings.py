@@ -56,6 +56,27 @@ def summarise(tables: dict[str, tuple[str, AblationTable]], metric: str = METRIC
     return out
 
 
+def markdown(summary: dict) -> str:
+    """Two tables: per reading and shape the metric's mean +- standard deviation (n scenes), then each other
+    reading's paired difference to the default: mean [min, max] and the scenes where it is better."""
+    metric, readings = summary["metric"], summary["readings"]
+    shapes = [s for s in next(iter(readings.values()))["shapes"] if s != "all"] + ["all"]
+    rule = "|---|" + "---|" * len(shapes)
+    head = "| reading | " + " | ".join(shapes) + " |"
+    values, deltas = [head, rule], [head.replace("| reading |", "| minus the default |"), rule]
+    for name, reading in readings.items():
+        cells, diffs = [], []
+        for shape in shapes:
+            value, delta = reading["shapes"][shape][metric], reading["shapes"][shape]["minus_default"]
+            cells.append(f"{value['mean']:.2f} +- {value['std']:.2f} ({value['n']})" if value["n"] else "n/a")
+            diffs.append(f"{delta['mean']:+.2f} [{delta['min']:+.2f}, {delta['max']:+.2f}], "
+                         f"{reading['shapes'][shape]['beats_default']}/{delta['n']} better" if delta["n"] else "n/a")
+        values.append(f"| {name} | " + " | ".join(cells) + " |")
+        if name != summary["default"]:
+            deltas.append(f"| {name} | " + " | ".join(diffs) + " |")
+    return "\n".join(values) + "\n\n" + "\n".join(deltas) + "\n"
+
+
 def bench_readings(preset: str = "demo", seeds: int = 5, shapes: list[str] | None = None, shape_seeds: int = 1,
                    work: Path | None = None) -> dict:
     import tempfile
@@ -80,6 +101,7 @@ def bench_readings(preset: str = "demo", seeds: int = 5, shapes: list[str] | Non
             generate_scene(scene, preset, seed, shape=shape)
         tables[name] = (shape, ablate(scene=scene, out=work / "runs" / name, store=StoreSpec(root=work / "store"),
                                       groups=(GROUP,)))
+    summary = summarise(tables)
     return {"preset": preset, "work": str(work), "scenes": {name: {"shape": shape, "rows": {
         r.variant: r.metrics.get(METRIC) for r in table.rows}} for name, (shape, table) in tables.items()},
-        **summarise(tables)}
+        **summary, "markdown": markdown(summary)}

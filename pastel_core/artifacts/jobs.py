@@ -92,7 +92,7 @@ class AblationRow(BaseModel):
     model_config = _FROZEN
     group: str = Field(description="Table: components, M, L, epsilon, depth noise, pose noise.")
     variant: str = Field(description="Row label, as in the paper.")
-    overrides: dict[str, bool | int | float | str] = Field(description="Dotted parameter overrides of the row.")
+    overrides: dict[str, bool | int | float | str | None] = Field(description="Dotted parameter overrides of the row.")
     status: SceneStatus = Field(description="completed or failed.")
     error: str | None = Field(None, description="Why the variant failed.")
     run_dir: str = Field(description="The variant's run folder.")

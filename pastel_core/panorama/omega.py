@@ -13,7 +13,8 @@ P^c lands less than R in front of the back wall: under the ``depth`` reading
 no point of any frame lies in Omega_R, and Eq. 6 has nothing to maximise
 over. The radius is then relaxed in steps, ``R, R/2, R/4, R/8, 0``, and at
 last dropped (every valid point counts), until at least ``min_frames``
-frames have a point in the region. Which radius was used, and why, goes into
+frames have a point in the region (clearing the radius by 0.1 mm). Which
+radius was used, and why, goes into
 the panorama's manifest and the report page.
 
 Which frames have a point in the region is decided before the projection
@@ -35,6 +36,9 @@ from pastel_core.geometry.se3 import camera_centers
 
 #: The relaxation steps, as fractions of R; after the last, the constraint is dropped.
 RELAXATION = (1.0, 0.5, 0.25, 0.125, 0.0)
+#: A frame counts when its margin clears the radius by this much: the projection pass tests float32 depths, so
+#: a margin equal to the radius could be counted here and miss there, leaving no frame to start from.
+_SLACK_M = 1e-4
 
 
 class OmegaReading(enum.StrEnum):
@@ -62,8 +66,8 @@ def frame_margins(depth_m: np.ndarray, cam_from_world: Float[Tensor, "T 4 4"], i
         t1 = min(num_frames, t0 + chunk_frames)
         if reading is OmegaReading.DEPTH:
             chunk = np.asarray(depth_m[t0:t1], dtype=np.float32).reshape(t1 - t0, -1)
-            far = np.fmax.reduce(np.where(chunk > 0, chunk, np.nan), axis=1)  # all-NaN rows stay NaN
-            out[t0:t1] = np.where(np.isnan(far), -np.inf, far - centre_depth[t0:t1])
+            far = np.fmax.reduce(chunk, axis=1)  # NaN (invalid) ignored; 0 or NaN: no valid pixel
+            out[t0:t1] = np.where(far > 0, far - centre_depth[t0:t1], -np.inf)
             continue
         z = torch.from_numpy(np.asarray(depth_m[t0:t1, rows][:, :, cols], dtype=np.float64).reshape(t1 - t0, -1))
         rays = pix @ torch.linalg.inv(intrinsics[t0:t1]).transpose(1, 2)  # [F, S, 3], z = 1
@@ -81,11 +85,11 @@ def choose_radius(margins: np.ndarray, radius_m: float, min_frames: int, reading
     what = "behind the centre's depth" if reading is OmegaReading.DEPTH else "from the centre"
     for fraction in RELAXATION:
         radius = radius_m * fraction
-        frames = int((margins >= radius).sum())
+        frames = int((margins >= radius + _SLACK_M).sum())
         if frames >= need:
             if fraction == 1.0:
                 return OmegaChoice(radius, frames, None)
-            full = int((margins >= radius_m).sum())
+            full = int((margins >= radius_m + _SLACK_M).sum())
             return OmegaChoice(radius, frames, f"{full} of {len(margins)} frames have a point R = {radius_m:.3f} m "
                                                f"{what} (at least {need} needed): relaxed to {fraction:g} R")
     frames = int(np.isfinite(margins).sum())

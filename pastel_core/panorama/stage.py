@@ -37,7 +37,6 @@ class PanoramaConfig(BaseModel):
     chunk_points: int = Field(4_000_000, ge=10_000, description="Points processed at once (bounds memory).")
     median_stride: int = Field(8, ge=1, description="Pixel stride of the subsample the median distance is taken on.")
 
-
     def for_directions(self, num_directions: int) -> "PanoramaConfig":
         """This config with alpha resolved: ``alpha_deg=None`` reads alpha as 2 pi / M."""
         if self.alpha_deg is not None:

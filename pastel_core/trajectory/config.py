@@ -26,7 +26,10 @@ class TrajectoryConfig(BaseModel):
     method: TrajectoryMethod = Field(TrajectoryMethod.PANORAMA, description="Planner: PASTEL or a Cartesian baseline.")
     num_directions: int = Field(8, ge=1, le=64, description="M evenly spaced directions (paper, Sec. 4.1: M = 8).")
     num_steps: int = Field(49, ge=2, description="L views per trajectory (paper: 49, after TrajectoryCrafter).")
-    source_schedule: SourceSchedule = Field(SourceSchedule.VIDEO, description="Which input frame each step shows.")
+    source_schedule: SourceSchedule = Field(SourceSchedule.FROM_START,
+                                            description="Which input frame each step shows, and whose camera it "
+                                                        "starts from: from-start (c_m's), video (frame 0's, "
+                                                        "the video from its first frame), start (c_m, time frozen).")
     align: bool = Field(True, description="Eq. 7: interpolate from each frame's camera to the target; False: every "
                                           "step jumps to the target (Table 4, 'w/o trajectory alignment').")
     num_random: int = Field(100, ge=1, description="Random candidates of the cartesian-topk baseline (paper: 100).")

@@ -5,7 +5,7 @@ import statistics
 
 import pytest
 
-from bench.readings import METRIC, summarise
+from bench.readings import METRIC, markdown, summarise
 from pastel_core.artifacts.jobs import AblationRow, AblationTable, SceneStatus
 from pastel_core.jobs.ablation import select_variants
 
@@ -41,3 +41,8 @@ def test_means_spreads_and_paired_differences_per_shape():
     assert out["readings"][default]["shapes"]["all"]["minus_default"]["max"] == 0.0
     assert out["readings"][start]["shapes"]["room"][METRIC] == {"n": 1, "mean": 16.0, "std": 0.0, "min": 16.0,
                                                                 "max": 16.0}
+
+    table = markdown(out)
+    assert f"| {alpha} | 19.75 +- {statistics.stdev([21.0, 18.5]):.2f} (2) | 14.00 +- 0.00 (1) |" in table
+    assert f"| {alpha} | +0.75 [+0.50, +1.00], 2/2 better | -1.00 [-1.00, -1.00], 0/1 better |" in table
+    assert table.count(f"| {default} |") == 1  # the default has no difference row

@@ -26,13 +26,16 @@ def expanded(tiny_scene, tmp_path_factory):
 
 
 def test_first_step_reproduces_the_input_frame(expanded):
+    """Step 0 is an input camera showing its own frame (frame 0 under the video schedule, c_m from c_m)."""
     scene, plan, art, store = expanded
     train = scene.splits["train"]
-    frame0 = store.get_array(train.rgb)[0].astype(np.float64)
-    moving0 = store.get_array(train.dynamic_mask)[0] & (store.get_array(train.depth_m)[0] > 0)
-    assert moving0.any()
+    frames, masks, depths = (store.get_array(r) for r in (train.rgb, train.dynamic_mask, train.depth_m))
     for record, warped in zip(plan.trajectories, art.trajectories, strict=True):
-        assert record.source_frames[0] == 0
+        t0 = record.source_frames[0]
+        assert t0 in (0, record.start_frame)
+        frame0 = frames[t0].astype(np.float64)
+        moving0 = masks[t0] & (depths[t0] > 0)
+        assert moving0.any()
         rgb, valid = store.get_array(warped.rgb)[0], store.get_array(warped.valid)[0]
         assert valid.mean() > 0.95
         mse = ((rgb.astype(np.float64) - frame0)[valid] ** 2).mean()

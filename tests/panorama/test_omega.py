@@ -50,7 +50,7 @@ def test_a_frame_without_valid_depth_has_no_margin():
 
 def test_radius_is_relaxed_in_steps_until_enough_frames_qualify():
     margins = np.array([0.3, 0.2, -0.5])
-    full = choose_radius(np.array([1.5, 1.0]), 1.0, 1, OmegaReading.DEPTH)
+    full = choose_radius(np.array([1.5, 1.01]), 1.0, 1, OmegaReading.DEPTH)
     assert (full.radius_m, full.frames, full.relaxed) == (1.0, 2, None)
     one = choose_radius(margins, 1.0, 1, OmegaReading.DEPTH)  # 0.3 >= R/4, not R/2
     assert one.radius_m == 0.25 and one.frames == 1 and "0 of 3 frames" in one.relaxed and "0.25 R" in one.relaxed
@@ -60,6 +60,8 @@ def test_radius_is_relaxed_in_steps_until_enough_frames_qualify():
     assert three.radius_m is None and three.frames == 3 and "every valid point" in three.relaxed
     capped = choose_radius(np.array([0.6, -np.inf]), 1.0, 5, OmegaReading.DEPTH)  # one frame has depth at all
     assert capped.radius_m == 0.5 and capped.frames == 1
+    at_the_radius = choose_radius(np.array([0.5, 0.5 + 1e-9]), 1.0, 1, OmegaReading.DEPTH)  # not clear of R/2
+    assert at_the_radius.radius_m == 0.25
     assert RELAXATION[0] == 1.0 and RELAXATION[-1] == 0.0 and list(RELAXATION) == sorted(RELAXATION, reverse=True)
 
 
@@ -77,10 +79,11 @@ def _facing_a_wall(num_frames=4, h=12, w=16) -> PanoramaInputs:
 def test_a_wall_within_r_of_the_centre_relaxes_r_and_every_frame_keeps_a_hull():
     inp = _facing_a_wall()
     out = build_panorama(inp, 64, 32, 0.3, math.radians(60), omega=OmegaReading.DEPTH)
-    # Every point lies on the wall at depth 3; P^c lies on it too (z_t(P^c) = 3): only R = 0 admits points.
+    # Every point lies on the wall at depth 3, and so does P^c (z_t(P^c) = 3): no point lies behind it, even
+    # at R = 0, so the constraint is dropped.
     assert out.search_radius_m > 0
-    assert out.omega.radius_m == 0.0 and out.omega.frames == 4
-    assert "0 of 4 frames" in out.omega.relaxed
+    assert out.omega.radius_m is None and out.omega.frames == 4
+    assert "even at R = 0" in out.omega.relaxed
     sizes = np.diff(out.hull_offsets)
     assert (sizes > 0).all()
     # The distance reading needs no relaxation: half the points lie beyond the median distance > R.

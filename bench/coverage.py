@@ -10,12 +10,12 @@ import time
 from pathlib import Path
 
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.panorama.stage import PanoramaConfig, panorama_stage
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from pastel_core.synth.generate import generate_scene
 from pastel_core.trajectory.config import TrajectoryConfig, TrajectoryMethod
-from pastel_core.trajectory.stage import plan_trajectories_stage
+from pastel_core.trajectory.stage import trajectory_stage
 
 PLANNERS = tuple(m.value for m in TrajectoryMethod)
 
@@ -23,9 +23,9 @@ PLANNERS = tuple(m.value for m in TrajectoryMethod)
 def scene_coverage(scene: Path, store_root: Path) -> dict:
     """The three planners' coverage on one scene."""
     store = ArtifactStore(StoreSpec(root=store_root))
-    art = ingest_scene(describe_scene(scene), IngestConfig(splits=("train",)), store)
-    pano = build_panorama_stage(art, PanoramaConfig(), store)
-    plan = plan_trajectories_stage(art, pano, TrajectoryConfig(), store)
+    art = ingest_stage(describe_scene(scene), IngestConfig(splits=("train",)), store)
+    pano = panorama_stage(art, PanoramaConfig(), store)
+    plan = trajectory_stage(art, pano, TrajectoryConfig(), store)
     reports = {plan.method: plan.coverage, **plan.baseline_coverage}
     new = {m: reports[m].new_fraction for m in PLANNERS}
     best_baseline = max(v for m, v in new.items() if m != TrajectoryMethod.PANORAMA.value)

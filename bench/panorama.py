@@ -30,8 +30,8 @@ from pastel_core.geometry.equirect import angles_from_points, pixel_index, uv_fr
 from pastel_core.geometry.se3 import se3_inverse, transform_points
 from pastel_core.panorama.build import PanoramaInputs, build_panorama
 from pastel_core.panorama.stage import PanoramaConfig, split_hulls
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from pastel_core.trajectory.config import SourceSchedule
 from pastel_core.trajectory.plan import PanoramaGeometry, plan_panorama
 
@@ -40,7 +40,7 @@ TARGETS = {"ratio_max": 3.0, "peak_memory_gib_max": 4.0, "planning_seconds_max":
 
 def _ingest(scene: Path, store_root: Path) -> SceneArtifact:
     store = ArtifactStore(StoreSpec(root=store_root))
-    return ingest_scene(describe_scene(scene), IngestConfig(factor=1, splits=("train",)), store)
+    return ingest_stage(describe_scene(scene), IngestConfig(factor=1, splits=("train",)), store)
 
 
 def _inputs(art: SceneArtifact, store_root: Path) -> PanoramaInputs:

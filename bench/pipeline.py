@@ -1,9 +1,9 @@
 """``pastel bench pipeline``: what orchestration costs.
 
-Runs ``reconstruct_scene`` on a scene (default: a generated ``tiny`` one) in a
-fresh work folder, twice, in this process, after one empty flow has started
-the embedded server (its start-up is reported apart: it is paid once per
-process, not per scene):
+Runs the per-scene flow it is handed (``reconstruct_scene``) on a scene
+(default: a generated ``tiny`` one) in a fresh work folder, twice, in this
+process, after one empty flow has started the embedded server (its start-up is
+reported apart: it is paid once per process, not per scene):
 
 - overhead fraction = (flow wall time - sum of the stage functions' own times)
   / flow wall time, from ``report.json``'s ``compute_seconds``;
@@ -13,24 +13,25 @@ process, not per scene):
 Targets: overhead <= 10% on ``demo``, cached re-run <= 5%.
 """
 
-import os
-import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+
+from pastel_core.artifacts.report import RunReport
 
 TARGETS = {"overhead_fraction_max": 0.10, "cached_fraction_max": 0.05}
 
 
-def bench_pipeline(scene: Path | None = None, work: Path | None = None, preset: str = "tiny") -> dict:
-    work = Path(work or tempfile.mkdtemp(prefix="pastel-bench-pipeline-"))
-    if "PREFECT_API_URL" not in os.environ:
-        os.environ["PREFECT_HOME"] = str(work / "prefect")  # a fresh embedded server, not the caller's
-    from flows.environment import configure_prefect
+def bench_pipeline(
+    scene: Path | None, work: Path, *, reconstruct: Callable[..., RunReport], preset: str = "tiny"
+) -> dict:
+    """Time ``reconstruct(scene=, out=, store=)`` on ``scene`` in ``work``, then again with every stage cached.
 
-    configure_prefect(work)
+    Prefect must be configured under ``work`` (an embedded server of its own) before ``reconstruct``'s module
+    imported it; ``pastel bench pipeline`` does so.
+    """
     from prefect import flow
 
-    from flows.reconstruct import reconstruct_scene
     from pastel_core.fileio.store import StoreSpec
     from pastel_core.synth.generate import generate_scene
 
@@ -50,7 +51,7 @@ def bench_pipeline(scene: Path | None = None, work: Path | None = None, preset: 
     runs = []
     for name in ("first", "cached"):
         start = time.perf_counter()
-        report = reconstruct_scene(scene=Path(scene).resolve(), out=work / "runs" / name, store=store)
+        report = reconstruct(scene=Path(scene).resolve(), out=work / "runs" / name, store=store)
         wall = time.perf_counter() - start
         compute = sum(s.compute_seconds for s in report.stages)
         runs.append({"wall_s": wall, "compute_s": compute, "overhead_s": wall - compute,

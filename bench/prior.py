@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pastel_core.evaluate.predict import refine_split, warp_split
-from pastel_core.expand.stage import ExpandConfig, load_frames, static_cloud
+from pastel_core.expand.stage import ExpandConfig, load_frames, static_cloud, warp_split
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
-from pastel_core.prior.stage import PriorConfig
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.panorama.stage import PanoramaConfig, panorama_stage
+from pastel_core.prior.base import make_prior
+from pastel_core.prior.stage import PriorConfig, fill_split, panorama_lookup, reference_frames
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
 BACKENDS = ("inpaint", "panorama")
 
@@ -32,10 +32,10 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def prior_psnr_beyond(scene: Path, store: ArtifactStore) -> dict:
-    art = ingest_scene(describe_scene(scene), IngestConfig(), store)
+    art = ingest_stage(describe_scene(scene), IngestConfig(), store)
     if "beyond" not in art.splits:
         raise ValueError(f"{scene}: no 'beyond' split (only synthetic scenes have one)")
-    pano = build_panorama_stage(art, PanoramaConfig(), store)
+    pano = panorama_stage(art, PanoramaConfig(), store)
     frames = load_frames(art, store)
     ecfg = ExpandConfig()
     static, _ = static_cloud(frames, ecfg)
@@ -43,11 +43,15 @@ def prior_psnr_beyond(scene: Path, store: ArtifactStore) -> dict:
     gt = store.get_array(beyond.rgb).astype(np.float32) / 255.0
     unseen = store.get_array(beyond.unseen) if beyond.unseen is not None else np.zeros(gt.shape[:3], bool)
     warped = warp_split(beyond, art.splits["train"], frames, static, ecfg, store)
-    valid = warped.valid
+    valid = store.get_array(warped.valid)
+    lookup = panorama_lookup(pano, store)
     result = {"scene": scene.name, "frames": len(gt), "invisible_fraction": float((~valid).mean()),
               "unseen_invisible_fraction": float((unseen & ~valid).mean())}
     for name in BACKENDS:
-        refined = refine_split(warped, beyond, art, pano, PriorConfig(backend=name), store).astype(np.float32) / 255.0
+        cfg = PriorConfig(backend=name)
+        filled_ref = fill_split(make_prior(name, **cfg.backend_options()), beyond, warped,
+                                reference_frames(art, cfg, store), lookup, cfg, store)
+        refined = store.get_array(filled_ref).astype(np.float32) / 255.0
         result[name] = {"psnr_invisible": _psnr(refined[~valid], gt[~valid]),
                         "psnr_unseen_invisible": _psnr(refined[unseen & ~valid], gt[unseen & ~valid]),
                         "psnr_full": _psnr(refined, gt)}

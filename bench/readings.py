@@ -13,8 +13,8 @@ readings (paired, so the scene's own difficulty cancels). A ``--work``
 folder keeps the store: a second call only scores again.
 """
 
-import os
 import statistics
+from collections.abc import Callable
 from pathlib import Path
 
 from pastel_core.artifacts.jobs import AblationTable, SceneStatus
@@ -77,21 +77,17 @@ def markdown(summary: dict) -> str:
     return "\n".join(values) + "\n\n" + "\n".join(deltas) + "\n"
 
 
-def bench_readings(preset: str = "demo", seeds: int = 5, shapes: list[str] | None = None, shape_seeds: int = 1,
-                   work: Path | None = None) -> dict:
-    import tempfile
+def bench_readings(work: Path, *, ablate: Callable[..., AblationTable], preset: str = "demo", seeds: int = 5,
+                   shapes: list[str] | None = None, shape_seeds: int = 1) -> dict:
+    """The readings group of ``ablate(scene=, out=, store=, groups=)`` on every generated scene, in ``work``.
 
-    shapes = shapes or ["room", "tabletop", "orbit"]
-    work = Path(work or tempfile.mkdtemp(prefix="pastel-bench-readings-")).resolve()
-    if "PREFECT_API_URL" not in os.environ:
-        os.environ["PREFECT_HOME"] = str(work / "prefect")  # a fresh embedded server, not the caller's
-    from flows.environment import configure_prefect
-
-    configure_prefect(work)
-    from flows.ablate import ablate
+    Prefect must be configured under ``work`` (an embedded server of its own) before ``ablate``'s module
+    imported it; ``pastel bench readings`` does so.
+    """
     from pastel_core.fileio.store import StoreSpec
     from pastel_core.synth.generate import generate_scene
 
+    shapes = shapes or ["room", "tabletop", "orbit"]
     scenes = [("arc", s) for s in range(seeds)] + [(shape, s) for shape in shapes for s in range(shape_seeds)]
     tables = {}
     for shape, seed in scenes:

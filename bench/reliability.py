@@ -11,8 +11,10 @@ several trials per stage; after each kill:
 A stage's window is measured on an uninterrupted run (when each stage's manifest appears), after a first
 one that compiles the Numba kernels and must give the same outputs; a trial waits for the previous stage's
 manifest, then sleeps a random fraction of the window, and a kill that finds its stage already finished is
-tried again at half the fraction, so that every kill lands in the stage it aims at. Prints JSON; the test
-suite runs a sample of it (tests/reliability/test_crash_matrix.py).
+tried again at half the fraction, so that every kill lands in the stage it aims at. The caller builds the
+runs' environment (``pastel bench reliability`` passes ``flows.environment.child_environment``: the user's,
+less this process's Prefect settings). Prints JSON; the test suite runs a sample of it
+(tests/reliability/test_crash_matrix.py).
 """
 
 import json
@@ -23,11 +25,11 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
 
-from flows.environment import child_environment
 from pastel_core.fileio.store import sha256_file
 from pastel_core.stages import STAGES
 
@@ -40,8 +42,8 @@ def _command(scene: Path, out: Path, work: Path) -> list[str]:
             "--preset", "smoke", "--no-progress"]
 
 
-def _env(root: Path) -> dict[str, str]:
-    """The user's environment, less Prefect's settings; one Numba cache for every run of the matrix (the
+def _env(root: Path, child_environment: Callable[..., dict[str, str]]) -> dict[str, str]:
+    """The runs' environment: ``child_environment``'s, with one Numba cache for every run of the matrix (the
     kernels compile once, and a kill during a compile must not break the next run)."""
     return child_environment(NUMBA_CACHE_DIR=str(root / "numba-cache"))
 
@@ -100,10 +102,10 @@ def _manifest_times(proc: subprocess.Popen, out: Path, timeout: float) -> dict[s
     return seen
 
 
-def reference_run(scene: Path, root: Path, name: str = "reference", timeout: float = 900) -> dict:
+def reference_run(scene: Path, root: Path, env: dict[str, str], name: str = "reference", timeout: float = 900) -> dict:
     """An uninterrupted run: its outputs and each stage's window (start, end) in seconds from launch."""
     out, work = root / name / "out", root / name / "work"
-    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=_env(root), stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     times = _manifest_times(proc, out, timeout)
     _, stderr = proc.communicate(timeout=60)
@@ -116,13 +118,14 @@ def reference_run(scene: Path, root: Path, name: str = "reference", timeout: flo
     return {"outputs": run_outputs(out), "windows": windows}
 
 
-def _killed_run(scene: Path, root: Path, stage: str, fraction: float, reference: dict, timeout: float) -> dict:
+def _killed_run(scene: Path, root: Path, env: dict[str, str], stage: str, fraction: float, reference: dict,
+                timeout: float) -> dict:
     """Start a run, kill its process group ``fraction`` of the way into ``stage``'s window; what it left."""
     name = f"{stage}-{fraction:.3f}"
     out, work = root / name / "out", root / name / "work"
     index = ORDER.index(stage)
     start, end = reference["windows"][stage]
-    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=_env(root), stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(_command(scene, out, work), cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     launched = time.monotonic()
     marker = out / "stages" / f"{ORDER[index - 1]}.json" if index else None
@@ -138,7 +141,7 @@ def _killed_run(scene: Path, root: Path, stage: str, fraction: float, reference:
             "killed_in": ORDER[len(finished)] if len(finished) < len(ORDER) else "after the last stage"}
 
 
-def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference: dict,
+def crash_trial(scene: Path, root: Path, env: dict[str, str], stage: str, fraction: float, reference: dict,
                 timeout: float = 900, attempts: int = 4) -> dict:
     """Kill a run ``fraction`` of the way into ``stage``'s window, check, resume, compare.
 
@@ -146,13 +149,13 @@ def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference:
     finished (the machine is shared, timings move), the kill is tried again on a fresh run at half the
     fraction, up to ``attempts`` times; ``attempts`` in the result says how many it took."""
     for attempt in range(attempts):
-        killed = _killed_run(scene, root, stage, fraction / 2 ** attempt, reference, timeout)
+        killed = _killed_run(scene, root, env, stage, fraction / 2 ** attempt, reference, timeout)
         if killed["killed_in"] == stage:
             break
     out, work, finished = killed["out"], killed["work"], killed["finished"]
     partial = partial_files(work, out)
 
-    resumed = subprocess.run(_command(scene, out, work), cwd=REPO, env=_env(root), capture_output=True, text=True,
+    resumed = subprocess.run(_command(scene, out, work), cwd=REPO, env=env, capture_output=True, text=True,
                              timeout=timeout)
     result = {"stage": stage, "fraction": round(fraction / 2 ** attempt, 3), "attempts": attempt + 1,
               "killed_in": killed["killed_in"], "landed": killed["killed_in"] == stage,
@@ -169,16 +172,20 @@ def crash_trial(scene: Path, root: Path, stage: str, fraction: float, reference:
     return result
 
 
-def crash_matrix(scene: Path, root: Path, stages: tuple[str, ...] = ORDER, trials: int = 3, seed: int = 0) -> dict:
-    """Every stage in ``stages`` killed ``trials`` times at random points; a JSON-ready summary."""
+def crash_matrix(scene: Path, root: Path, stages: tuple[str, ...] = ORDER, trials: int = 3, seed: int = 0, *,
+                 child_environment: Callable[..., dict[str, str]]) -> dict:
+    """Every stage in ``stages`` killed ``trials`` times at random points; a JSON-ready summary.
+
+    ``child_environment(**extra)``: the environment of a ``pastel`` process started by this one."""
     unknown = set(stages) - set(STAGES)
     if unknown:
         raise ValueError(f"unknown stages {sorted(unknown)}; known: {', '.join(ORDER)}")
     rng = random.Random(seed)
+    env = _env(root, child_environment)
     started = time.perf_counter()
-    warmup = reference_run(scene, root, "warmup")  # compiles the Numba kernels: the windows are then warm
-    reference = reference_run(scene, root)
-    results = [crash_trial(scene, root, stage, rng.uniform(0.05, 0.9), reference)
+    warmup = reference_run(scene, root, env, "warmup")  # compiles the Numba kernels: the windows are then warm
+    reference = reference_run(scene, root, env)
+    results = [crash_trial(scene, root, env, stage, rng.uniform(0.05, 0.9), reference)
                for stage in stages for _ in range(trials)]
     survived = [r for r in results if r["resumed"] and r.get("identical") and not r["partial_files"]
                 and r.get("reused_exactly_the_finished")]
@@ -190,7 +197,8 @@ def crash_matrix(scene: Path, root: Path, stages: tuple[str, ...] = ORDER, trial
             "seconds": round(time.perf_counter() - started, 1), "results": results}
 
 
-def bench_reliability(scene: Path | None = None, work: Path | None = None, trials: int = 3) -> dict:
+def bench_reliability(scene: Path | None = None, work: Path | None = None, trials: int = 3, *,
+                      child_environment: Callable[..., dict[str, str]]) -> dict:
     with tempfile.TemporaryDirectory(prefix="pastel-bench-reliability-") as tmp:
         root = Path(work) if work else Path(tmp)
         if scene is None:
@@ -198,4 +206,4 @@ def bench_reliability(scene: Path | None = None, work: Path | None = None, trial
 
             scene = root / "tiny-seed0"
             generate_scene(scene, "tiny", seed=0)
-        return crash_matrix(Path(scene).resolve(), root, trials=trials)
+        return crash_matrix(Path(scene).resolve(), root, trials=trials, child_environment=child_environment)

@@ -19,11 +19,11 @@ from pastel_core.expand.points import moving_points
 from pastel_core.expand.stage import ExpandConfig, load_frames, splat_view, static_cloud
 from pastel_core.expand.warp import SplatPoints
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.panorama.stage import PanoramaConfig, panorama_stage
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from pastel_core.trajectory.config import TrajectoryConfig
-from pastel_core.trajectory.stage import plan_trajectories_stage
+from pastel_core.trajectory.stage import trajectory_stage
 
 TARGETS = {"ratio_max": 4.0}
 
@@ -50,9 +50,9 @@ def bench_warp(scene: Path | None = None, max_trajectories: int | None = None) -
         tmp = Path(tmp)
         scene = bench_scene(scene, tmp)
         store = ArtifactStore(StoreSpec(root=tmp / "store"))
-        art = ingest_scene(describe_scene(scene), IngestConfig(), store)
-        pano = build_panorama_stage(art, PanoramaConfig(), store)
-        plan = plan_trajectories_stage(art, pano, TrajectoryConfig(compare_baselines=False), store)
+        art = ingest_stage(describe_scene(scene), IngestConfig(), store)
+        pano = panorama_stage(art, PanoramaConfig(), store)
+        plan = trajectory_stage(art, pano, TrajectoryConfig(compare_baselines=False), store)
         frames = load_frames(art, store)
         start = time.perf_counter()
         static, stats = static_cloud(frames, cfg)

@@ -3,7 +3,7 @@
     pastel demo                                  generate the demo scene and run it
     pastel run SCENE --out OUT                   reconstruct one scene
     pastel dataset ROOT --out OUT                every scene of a dataset (exit 1 if any failed)
-    pastel benchmark ROOT --out OUT --dataset dycheck --preset default   nightly benchmark (exit 3 on regression)
+    pastel nightly ROOT --out OUT --dataset dycheck --preset default     nightly benchmark (exit 3 on regression)
     pastel ablate SCENE --out OUT [--groups components epsilon ...]     the paper's ablation tables
     pastel eval PRED_DIR SCENE --protocol dycheck [--json]               score a folder of predictions
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--shape room, --layout video...)
@@ -14,16 +14,19 @@
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
 (repeatable; ``pastel run --help`` lists every key). Prefect is configured (offline, quiet, embedded
 server, state under the work folder) before it is imported. Errors print one line and the log file's
-path, with the traceback only under ``--debug``.
+path, with the traceback only under ``--debug``. ``pastel benchmark``, the old name of ``pastel nightly``, still
+works and says so on stderr.
 """
 
 import argparse
 import sys
 from pathlib import Path
 
+from flows.benches import BENCHES
+
 SHAPES = ("arc", "room", "tabletop", "orbit")
-BENCHES = ("synth", "panorama", "coverage", "readings", "warp", "prior", "raster", "pipeline", "estimate",
-           "reliability")
+#: Old command names, still accepted: each prints one deprecation line, then runs its new name.
+RENAMED = {"benchmark": "nightly"}
 
 
 def _params_epilog() -> str:
@@ -105,8 +108,8 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     _add_params(p)
     _add_job(p)
 
-    p = sub.add_parser("benchmark", help="nightly benchmark: a dataset with a fixed preset, compared with the "
-                                         "previous night and the paper")
+    p = sub.add_parser("nightly", help="nightly benchmark: a dataset with a fixed preset, compared with the "
+                                       "previous night and the paper (formerly pastel benchmark)")
     p.add_argument("root", type=Path)
     p.add_argument("--out", type=Path, required=True, help="benchmark folder (runs/, benchmark.md, history/)")
     p.add_argument("--dataset", default="dycheck", choices=["dycheck", "kubric4d", "nsff", "synthetic"])
@@ -158,8 +161,9 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON (per-frame and mean); default: the table")
     _add_common(p)
 
-    p = sub.add_parser("bench", help="benchmarks; print JSON")
-    p.add_argument("name", choices=BENCHES)
+    p = sub.add_parser("bench", help="micro-benchmarks (speed, memory, coverage, readings, crash recovery); print "
+                                     "JSON (the nightly dataset benchmark is pastel nightly)")
+    p.add_argument("name", choices=list(BENCHES))
     p.add_argument("--json", action="store_true", help="print JSON (always on; kept for symmetry)")
     p.add_argument("--presets", nargs="+", default=None, help="synth: presets to time (default: tiny demo bench); "
                                                               "coverage: presets measured (default: tiny demo)")
@@ -176,9 +180,16 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     return parser
 
 
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    """``argv`` parsed; an old command name (``RENAMED``) is read as its new one, after one line on stderr."""
+    if argv and argv[0] in RENAMED:
+        print(f"pastel {argv[0]} is deprecated: use pastel {RENAMED[argv[0]]}", file=sys.stderr)
+        argv = [RENAMED[argv[0]], *argv[1:]]
+    return _parser(with_params_help=any(a in ("-h", "--help") for a in argv)).parse_args(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    args = _parser(with_params_help=any(a in ("-h", "--help") for a in argv)).parse_args(argv)
+    args = parse_args(sys.argv[1:] if argv is None else argv)
     from flows.commands import COMMANDS
 
     log_path = None

@@ -120,8 +120,8 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     return 1 if summary.failed else 0
 
 
-def cmd_benchmark(args: argparse.Namespace) -> int:
-    work, store = _setup(args, "benchmark")
+def cmd_nightly(args: argparse.Namespace) -> int:
+    work, store = _setup(args, "nightly")
     from pastel_core.params import parse_assignment
 
     tolerance = {k: float(v) for k, v in map(parse_assignment, args.tolerance)}
@@ -212,13 +212,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from pastel_core.evaluate.protocols import get_protocol
     from pastel_core.evaluate.stage import EvaluateConfig
     from pastel_core.fileio.store import ArtifactStore, StoreSpec
-    from pastel_core.scenes.ingest import IngestConfig, ingest_scene
     from pastel_core.scenes.source import describe_scene
+    from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
     work = work_dir_from_env(args.work)
     store = ArtifactStore(StoreSpec(root=(args.store or work / "store").resolve()))
     factor = args.factor or get_protocol(args.protocol).factor or 2
-    scene = ingest_scene(describe_scene(args.scene), IngestConfig(factor=factor, require_depth=False), store)
+    scene = ingest_stage(describe_scene(args.scene), IngestConfig(factor=factor, require_depth=False), store)
     cfg = EvaluateConfig(protocol=args.protocol, lpips_alexnet=args.lpips_alexnet, lpips_linear=args.lpips_linear)
     result = evaluate_folder(args.pred_dir, scene, args.split, cfg, store)
     print(json.dumps(result, indent=2) if args.json else result["table_markdown"])
@@ -226,40 +226,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    if args.name == "panorama":
-        from bench.panorama import bench_panorama as run
-        result = run(args.scene)
-    elif args.name == "coverage":
-        from bench.coverage import bench_coverage
-        result = bench_coverage(args.presets or ["tiny", "demo"], args.seeds)
-    elif args.name == "readings":
-        from bench.readings import bench_readings
-        result = bench_readings((args.presets or ["demo"])[0], args.seeds, args.shapes, args.shape_seeds, args.work)
-    elif args.name == "raster":
-        from bench.raster import bench_raster
-        result = bench_raster()
-    elif args.name == "prior":
-        from bench.prior import bench_prior
-        result = bench_prior([args.scene] if args.scene else None)
-    elif args.name == "warp":
-        from bench.warp import bench_warp
-        result = bench_warp(args.scene)
-    elif args.name == "estimate":
-        from bench.estimate import bench_estimate
-        result = bench_estimate(args.scene)
-    elif args.name == "reliability":
-        from bench.reliability import bench_reliability
-        result = bench_reliability(args.scene, args.work, args.trials)
-    elif args.name == "pipeline":
-        from bench.pipeline import bench_pipeline
-        result = bench_pipeline(args.scene, args.work)
-    else:
-        from bench.synth import bench_synth
-        result = bench_synth(args.presets or ["tiny", "demo", "bench"])
-    print(json.dumps(result, indent=2))
+    from flows.benches import BENCHES
+
+    print(json.dumps(BENCHES[args.name](args), indent=2))
     return 0
 
 
-COMMANDS = {"run": cmd_run, "demo": cmd_demo, "dataset": cmd_dataset, "benchmark": cmd_benchmark,
+COMMANDS = {"run": cmd_run, "demo": cmd_demo, "dataset": cmd_dataset, "nightly": cmd_nightly,
             "ablate": cmd_ablate, "synth": cmd_synth, "inspect": cmd_inspect, "report": cmd_report,
             "eval": cmd_eval, "bench": cmd_bench}

@@ -1,8 +1,9 @@
 """``reconstruct_scene``: the per-scene flow, read like the paper's pipeline.
 
-Stages so far: ingest (1), estimate (2), panorama (3), trajectory (4), expand (5a), prior (5b), fit (6a), refine (6b),
-render (6c), evaluate (7); every later stage adds its task here, in pipeline order. ``evaluate`` scores
-the refined 4D scene ("pastel"), the fitted one without the prior, and the warp + prior predictions.
+It runs every stage of ``pastel_core.stages.STAGES``, in that order (``tests/test_stages.py``),
+each through ``StageRunner`` (cached, resumable), and writes the run's report, also when a stage fails.
+``evaluate`` scores the refined 4D scene ("pastel"), the fitted one without the prior, and the warp + prior
+predictions.
 """
 
 from pathlib import Path
@@ -45,13 +46,12 @@ def reconstruct_scene(
                           params.panorama.for_directions(params.trajectory.num_directions), store)
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)
         expanded = runner.run("expand", expand, scene_artifact, plan, params.expand, store)
-        refined_videos = runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)
-        fitted = runner.run("fit", fit, scene_artifact, params.fit, params.expand.cloud_only(), store)
-        refined = runner.run("refine", refine, scene_artifact, fitted, plan, expanded, refined_videos, params.fit,
-                             params.refine, store)
+        filled = runner.run("prior", prior, scene_artifact, pano, plan, expanded, params.prior, store)
+        fitted = runner.run("fit", fit, scene_artifact, expanded.static_cloud, params.fit, store)
+        refined = runner.run("refine", refine, scene_artifact, fitted, plan, expanded, filled, params.refine,
+                             params.fit, store)
         rendered = runner.run("render", render, scene_artifact, fitted, refined, plan, pano, params.render, store)
-        scores = runner.run("evaluate", evaluate, scene_artifact, pano, rendered, params.evaluate, params.expand,
-                            params.prior, store)
+        scores = runner.run("evaluate", evaluate, scene_artifact, rendered, filled, params.evaluate, store)
         runner.export_metrics(scores)
     except Exception:
         runner.write_report(Path(scene).name, Path(scene).resolve(),

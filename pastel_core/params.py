@@ -1,7 +1,10 @@
 """``ReconstructParams``: one config per stage, composed for the per-scene job,
 and the dotted ``key=value`` overrides the CLI and the ablations apply to it.
 
-Each stage adds its config here as it lands; defaults follow the paper.
+It holds the ten stage configs, ingest to evaluate, one field each; reads
+overrides from a JSON, TOML or YAML file and from ``--set`` assignments (the
+file first, then the assignments); and lists every leaf field with its default
+and description for the CLI's help. Defaults follow the paper.
 """
 
 import json
@@ -16,12 +19,12 @@ from pastel_core.errors import ConfigError
 from pastel_core.estimate.stage import EstimateConfig
 from pastel_core.evaluate.stage import EvaluateConfig
 from pastel_core.expand.stage import ExpandConfig
-from pastel_core.gaussians.fit import FitConfig
-from pastel_core.gaussians.outputs import RenderConfig
-from pastel_core.gaussians.refine import RefineConfig
+from pastel_core.fit.config import FitConfig
 from pastel_core.panorama.stage import PanoramaConfig
 from pastel_core.prior.stage import PriorConfig
-from pastel_core.scenes.ingest import IngestConfig
+from pastel_core.refine.stage import RefineConfig
+from pastel_core.render.stage import RenderConfig
+from pastel_core.scenes.stage import IngestConfig
 from pastel_core.trajectory.config import TrajectoryConfig
 
 M = TypeVar("M", bound=BaseModel)

@@ -1,4 +1,12 @@
-"""The pipeline's stages and the code each one depends on.
+"""The pipeline's stages, in pipeline order: the one list every other place
+derives the order from (the flow, the reliability benchmark, the tests), and
+the code each stage depends on.
+
+Every stage has one shape: its entry point ``<name>_stage`` in ``module``
+(``pastel_core/<package>/stage.py``) beside its ``<Name>Config``, taking its
+input artifacts, then its config, then the ``ArtifactStore``, then
+(optionally) a ``Progress`` callback; its task ``tasks/<name>.py`` is a thin
+wrapper of it (``tests/test_stages.py`` checks all of this).
 
 A stage's *code version* is a digest of its explicit ``version`` number and
 the source of every ``pastel_core`` package it uses. Cache keys include it, so
@@ -8,40 +16,55 @@ editing the code behind a stage invalidates that stage's cached results
 
 import functools
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 _CORE_ROOT = Path(__file__).resolve().parent
 
+#: A stage's progress callback: (steps done, steps in all, the latest loss terms or other figures).
+Progress = Callable[[int, int, dict], None]
+
 
 @dataclass(frozen=True)
 class StageInfo:
     name: str
+    package: str  # the pastel_core package whose stage.py holds the entry point
     packages: tuple[str, ...]  # pastel_core sub-packages / modules the stage runs
     version: int  # bump when outputs change for a reason the source digest cannot see
+
+    @property
+    def module(self) -> str:
+        return f"pastel_core.{self.package}.stage"
+
+    @property
+    def entry_point(self) -> str:
+        return f"{self.name}_stage"
+
+    @property
+    def config(self) -> str:
+        return f"{self.name.capitalize()}Config"
 
 
 # What every stage that loads or renders the 4D Gaussian scene runs.
 _GAUSSIANS = ("gaussians/__init__.py", "gaussians/model.py", "gaussians/motion.py", "gaussians/checkpoint.py",
-              "gaussians/rasterize", "fileio", "geometry", "artifacts", "errors.py")
+              "gaussians/rasterize", "fileio", "geometry", "artifacts", "stages.py", "errors.py")
+_BASE = ("fileio", "geometry", "artifacts", "stages.py", "errors.py")
 
-STAGES: dict[str, StageInfo] = {
-    "ingest": StageInfo("ingest", ("scenes", "fileio", "geometry", "artifacts", "errors.py"), 1),
-    "estimate": StageInfo("estimate", ("estimate", "fileio", "geometry", "artifacts", "errors.py"), 1),
-    "panorama": StageInfo("panorama", ("panorama", "fileio", "geometry", "artifacts", "errors.py"), 1),
-    "trajectory": StageInfo("trajectory", ("trajectory", "panorama", "viz", "fileio", "geometry", "artifacts",
-                                           "errors.py"), 1),
-    "expand": StageInfo("expand", ("expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
-    "prior": StageInfo("prior", ("prior", "expand", "fileio", "geometry", "artifacts", "errors.py"), 1),
-    "fit": StageInfo("fit", _GAUSSIANS + ("gaussians/stage.py", "gaussians/init.py", "gaussians/fit.py",
-                                          "gaussians/densify.py",
-                                          "expand", "evaluate/__init__.py", "evaluate/metrics.py", "viz"), 1),
-    "refine": StageInfo("refine", ("gaussians", "expand", "evaluate", "viz", "fileio", "geometry", "artifacts",
-                                   "errors.py"), 1),
-    "render": StageInfo("render", _GAUSSIANS + ("gaussians/outputs.py", "gaussians/background.py"), 1),
-    "evaluate": StageInfo("evaluate", ("evaluate", "prior", "expand", "fileio", "geometry", "artifacts",
-                                       "errors.py"), 2),
-}
+STAGES: dict[str, StageInfo] = {info.name: info for info in (
+    StageInfo("ingest", "scenes", ("scenes",) + _BASE, 1),
+    StageInfo("estimate", "estimate", ("estimate",) + _BASE, 1),
+    StageInfo("panorama", "panorama", ("panorama",) + _BASE, 1),
+    StageInfo("trajectory", "trajectory", ("trajectory", "panorama", "viz") + _BASE, 1),
+    StageInfo("expand", "expand", ("expand",) + _BASE, 1),
+    StageInfo("prior", "prior", ("prior", "expand") + _BASE, 1),
+    StageInfo("fit", "fit", _GAUSSIANS + ("fit", "gaussians/init.py", "gaussians/densify.py", "expand",
+                                          "evaluate/__init__.py", "evaluate/metrics.py", "viz"), 1),
+    StageInfo("refine", "refine", _GAUSSIANS + ("refine", "fit", "gaussians/init.py", "gaussians/densify.py",
+                                                "expand", "evaluate/__init__.py", "evaluate/metrics.py", "viz"), 1),
+    StageInfo("render", "render", _GAUSSIANS + ("render", "gaussians/background.py"), 1),
+    StageInfo("evaluate", "evaluate", ("evaluate",) + _BASE, 2),
+)}
 
 
 def _sources(entry: str) -> list[Path]:

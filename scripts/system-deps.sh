@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Install the Debian packages pastel needs, only when they are missing.
-#   libusb-1.0-0   required by `import open3d` (shared/notes/dependencies.md sec. 4)
+#   libusb-1.0-0   open3d's libraries link libusb-1.0.so.0: `import open3d` fails without it
 # Extra packages on the command line, e.g. `chromium` for the report's browser test (.ci/run).
 # Usage: scripts/system-deps.sh [extra-package ...]
 set -euo pipefail

@@ -3,7 +3,7 @@
 from prefect import task
 
 from pastel_core.artifacts.models import SceneArtifact
-from pastel_core.estimate.stage import EstimateConfig, estimate_scene
+from pastel_core.estimate.stage import EstimateConfig, estimate_stage
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from tasks.caching import stage_cache_policy
 from tasks.progress import StageProgress
@@ -14,4 +14,4 @@ from tasks.slots import stage_body
 def estimate(scene: SceneArtifact, cfg: EstimateConfig, store: StoreSpec) -> SceneArtifact:
     """The scene completed with estimated cameras and dynamic masks (unchanged when it needs none)."""
     with stage_body():
-        return estimate_scene(scene, cfg, ArtifactStore(store), StageProgress("estimate", scene.source.name))
+        return estimate_stage(scene, cfg, ArtifactStore(store), StageProgress("estimate", scene.source.name))

@@ -4,7 +4,7 @@ from prefect import task
 
 from pastel_core.artifacts.models import SceneArtifact, SceneSource
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from tasks.caching import stage_cache_policy
 from tasks.slots import stage_body
 
@@ -14,4 +14,4 @@ from tasks.slots import stage_body
 def ingest(source: SceneSource, cfg: IngestConfig, store: StoreSpec) -> SceneArtifact:
     """Validate the scene and store it as arrays in pastel's conventions."""
     with stage_body():
-        return ingest_scene(source, cfg, ArtifactStore(store))
+        return ingest_stage(source, cfg, ArtifactStore(store))

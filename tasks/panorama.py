@@ -5,7 +5,7 @@ from prefect import task
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
+from pastel_core.panorama.stage import PanoramaConfig, panorama_stage
 from tasks.caching import stage_cache_policy
 from tasks.slots import stage_body
 
@@ -14,4 +14,4 @@ from tasks.slots import stage_body
 def panorama(scene: SceneArtifact, cfg: PanoramaConfig, store: StoreSpec) -> PanoramaArtifact:
     """Spherical centre, equirectangular projection, frame counts and M_t hulls."""
     with stage_body():
-        return build_panorama_stage(scene, cfg, ArtifactStore(store))
+        return panorama_stage(scene, cfg, ArtifactStore(store))

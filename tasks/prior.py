@@ -1,4 +1,4 @@
-"""Stage 5b, prior: the warped videos refined by a generative prior (fills the invisible)."""
+"""Stage 5b, prior: the warped videos filled by a generative prior (the invisible pixels)."""
 
 from prefect import task
 
@@ -8,14 +8,14 @@ from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.prior.stage import PriorConfig, refine_trajectories_stage
+from pastel_core.prior.stage import PriorConfig, prior_stage
 from tasks.caching import stage_cache_policy
 from tasks.slots import stage_body
 
 
 @task(name="prior", cache_policy=stage_cache_policy("prior"), persist_result=True, result_serializer="json")
-def prior(scene: SceneArtifact, pano: PanoramaArtifact, plan: TrajectoryArtifact, expanded: ExpandArtifact,
+def prior(scene: SceneArtifact, panorama: PanoramaArtifact, plan: TrajectoryArtifact, expanded: ExpandArtifact,
           cfg: PriorConfig, store: StoreSpec) -> PriorArtifact:
-    """Every trajectory's refined video and its preview."""
+    """Every trajectory's filled video and its preview, and the filled evaluation views."""
     with stage_body(heavy=True):
-        return refine_trajectories_stage(scene, pano, plan, expanded, cfg, ArtifactStore(store))
+        return prior_stage(scene, panorama, plan, expanded, cfg, ArtifactStore(store))

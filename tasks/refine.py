@@ -1,4 +1,4 @@
-"""Stage 6b, refine: strategic supervision of the 4D Gaussians by the refined prior videos."""
+"""Stage 6b, refine: strategic supervision of the 4D Gaussians by the prior's filled videos."""
 
 from prefect import task
 
@@ -8,8 +8,8 @@ from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.gaussians.fit import FitConfig
-from pastel_core.gaussians.refine import RefineConfig, refine_stage
+from pastel_core.fit.config import FitConfig
+from pastel_core.refine.stage import RefineConfig, refine_stage
 from tasks.caching import stage_cache_policy
 from tasks.progress import StageProgress
 from tasks.slots import stage_body
@@ -17,8 +17,8 @@ from tasks.slots import stage_body
 
 @task(name="refine", cache_policy=stage_cache_policy("refine"), persist_result=True, result_serializer="json")
 def refine(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: TrajectoryArtifact, expanded: ExpandArtifact,
-           refined: PriorArtifact, fit_cfg: FitConfig, cfg: RefineConfig, store: StoreSpec) -> GaussianSceneArtifact:
+           filled: PriorArtifact, cfg: RefineConfig, fit_cfg: FitConfig, store: StoreSpec) -> GaussianSceneArtifact:
     """The refined checkpoint, its loss curves and the mask statistics."""
     with stage_body(heavy=True):
-        return refine_stage(scene, fitted, plan, expanded, refined, fit_cfg, cfg, ArtifactStore(store),
+        return refine_stage(scene, fitted, plan, expanded, filled, cfg, fit_cfg, ArtifactStore(store),
                             StageProgress("refine", scene.source.name))

@@ -42,11 +42,28 @@ def tiny_scene(tmp_path_factory) -> Path:
 def tiny_ingested(tiny_scene, tmp_path_factory):
     """(SceneArtifact, ArtifactStore) of the tiny scene ingested at factor 2, shared read-only."""
     from pastel_core.fileio.store import ArtifactStore, StoreSpec
-    from pastel_core.scenes.ingest import IngestConfig, ingest_scene
     from pastel_core.scenes.source import describe_scene
+    from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
     store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("tiny-store")))
-    return ingest_scene(describe_scene(tiny_scene), IngestConfig(), store), store
+    return ingest_stage(describe_scene(tiny_scene), IngestConfig(), store), store
+
+
+@pytest.fixture(scope="session")
+def tiny_expanded(tiny_ingested):
+    """The tiny scene through the expand stage (panorama at 512 x 512, no baselines), in its store:
+    ``.scene``, ``.panorama``, ``.plan``, ``.expanded``, ``.store``; shared read-only."""
+    from types import SimpleNamespace
+
+    from pastel_core.expand.stage import ExpandConfig, expand_stage
+    from pastel_core.panorama.stage import PanoramaConfig, panorama_stage
+    from pastel_core.trajectory.stage import TrajectoryConfig, trajectory_stage
+
+    scene, store = tiny_ingested
+    panorama = panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
+    plan = trajectory_stage(scene, panorama, TrajectoryConfig(compare_baselines=False), store)
+    return SimpleNamespace(scene=scene, panorama=panorama, plan=plan, store=store,
+                           expanded=expand_stage(scene, plan, ExpandConfig(), store))
 
 
 @pytest.fixture

@@ -1,26 +1,31 @@
 """The layers point one way: pastel_core never imports Prefect, tasks never
-import flows."""
+import flows, and bench (measurements, handed what they measure by ``pastel
+bench``) imports none of flows, tasks or deploy."""
 
 import ast
 import subprocess
 import sys
-from pathlib import Path
 
 from tests.helpers.source import ROOT, imported_modules, python_files
 
 
-def _imports(package: str) -> dict[Path, set[str]]:
-    return {path: imported_modules(ast.parse(path.read_text(), str(path))) for path in python_files(package)}
+def _forbidden_imports(package: str, forbidden: set[str]) -> dict[str, set[str]]:
+    """Each file of ``package`` that imports one of ``forbidden`` (anywhere, in functions too), with those names."""
+    found = {str(path): imported_modules(ast.parse(path.read_text(), str(path))) & forbidden
+             for path in python_files(package)}
+    return {path: names for path, names in found.items() if names}
 
 
 def test_core_never_imports_prefect_or_upper_layers():
-    bad = {str(p): n & {"prefect", "tasks", "flows", "deploy"} for p, n in _imports("pastel_core").items()}
-    assert not {p: n for p, n in bad.items() if n}
+    assert not _forbidden_imports("pastel_core", {"prefect", "tasks", "flows", "deploy"})
 
 
 def test_tasks_never_import_flows():
-    bad = {str(p): n & {"flows", "deploy"} for p, n in _imports("tasks").items()}
-    assert not {p: n for p, n in bad.items() if n}
+    assert not _forbidden_imports("tasks", {"flows", "deploy"})
+
+
+def test_bench_never_imports_flows_tasks_or_deploy():
+    assert not _forbidden_imports("bench", {"flows", "tasks", "deploy"})
 
 
 def test_importing_core_loads_no_prefect():

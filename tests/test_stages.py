@@ -11,7 +11,7 @@ from pastel_core import stages
 
 def test_code_version_covers_the_stage_packages():
     files = {p.name for entry in stages.STAGES["ingest"].packages for p in stages._sources(entry)}
-    assert {"ingest.py", "dycheck.py", "store.py", "se3.py", "models.py", "errors.py"} <= files
+    assert {"stage.py", "dycheck.py", "store.py", "se3.py", "models.py", "errors.py"} <= files
 
 
 def test_code_version_is_the_same_in_every_process():
@@ -52,17 +52,12 @@ def test_code_version_changes_with_the_version_and_the_source(monkeypatch, tmp_p
 
 
 def test_unknown_entry_is_an_error(monkeypatch):
-    monkeypatch.setitem(stages.STAGES, "bogus", stages.StageInfo("bogus", ("no_such_package",), 1))
+    monkeypatch.setitem(stages.STAGES, "bogus", stages.StageInfo("bogus", "bogus", ("no_such_package",), 1))
     with pytest.raises(KeyError, match="no_such_package"):
         stages.stage_code_version("bogus")
 
 
-STAGE_MODULES = {"ingest": "pastel_core.scenes.ingest", "panorama": "pastel_core.panorama.stage",
-                 "trajectory": "pastel_core.trajectory.stage", "expand": "pastel_core.expand.stage",
-                 "prior": "pastel_core.prior.stage", "estimate": "pastel_core.estimate.stage",
-                 "fit": "pastel_core.gaussians.stage",
-                 "refine": "pastel_core.gaussians.refine", "render": "pastel_core.gaussians.outputs",
-                 "evaluate": "pastel_core.evaluate.stage"}
+STAGE_MODULES = {name: info.module for name, info in stages.STAGES.items()}
 
 
 def test_every_file_a_stage_imports_is_in_its_code_version():
@@ -70,7 +65,6 @@ def test_every_file_a_stage_imports_is_in_its_code_version():
     import subprocess
     import sys
 
-    assert set(STAGE_MODULES) == set(stages.STAGES)
     # One fresh interpreter (no pastel_core module loaded by the suite); before each stage's module every
     # pastel_core module is dropped, so each import loads exactly what that stage needs (third-party
     # modules stay loaded: they are not part of any code version).
@@ -105,3 +99,44 @@ def test_each_stage_manifest_model_is_what_its_task_returns():
     for name, model in STAGE_MANIFESTS.items():
         task = getattr(importlib.import_module(f"tasks.{name}"), name)
         assert typing.get_type_hints(task.fn)["return"] is model, name
+
+
+def test_every_stage_has_the_one_shape():
+    """``<name>_stage`` in ``pastel_core/<package>/stage.py`` beside ``<Name>Config``; arguments: the input
+    artifacts, the stage's config (other stages' configs after it), the store, then an optional progress."""
+    import importlib
+    import inspect
+    import typing
+
+    from pydantic import BaseModel
+
+    from pastel_core.fileio.store import ArtifactStore
+
+    for name, info in stages.STAGES.items():
+        module = importlib.import_module(info.module)
+        entry, config = getattr(module, info.entry_point), getattr(module, info.config)
+        hints = typing.get_type_hints(entry)
+        params = list(inspect.signature(entry).parameters)
+        assert hints[params[-1]] in (ArtifactStore, stages.Progress | None), name
+        if hints[params[-1]] != ArtifactStore:
+            assert params[-1] == "progress" and hints[params[-2]] is ArtifactStore, name
+            params = params[:-1]
+        params = params[:-1]
+        kinds = ["config" if isinstance(hints[p], type) and p.endswith("cfg") else "input" for p in params]
+        first_config = kinds.index("config")
+        assert params[first_config] == "cfg" and hints["cfg"] is config, name
+        assert set(kinds[first_config:]) == {"config"}, f"{name}: inputs after the config: {params}"
+        assert all(issubclass(hints[p], BaseModel) for p in params[first_config:]), name
+        task = getattr(importlib.import_module(f"tasks.{name}"), name)
+        assert list(inspect.signature(task.fn).parameters)[:len(params)] == params, name
+
+
+def test_the_flow_runs_the_stages_in_their_one_order():
+    """``reconstruct_scene`` calls ``runner.run(<stage>, ...)`` once per stage, in ``STAGES`` order."""
+    import ast
+
+    tree = ast.parse((stages._CORE_ROOT.parent / "flows" / "reconstruct.py").read_text())
+    called = [node.args[0].value for node in ast.walk(tree)
+              if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "run"
+              and node.args and isinstance(node.args[0], ast.Constant)]
+    assert called == list(stages.STAGES)

@@ -22,6 +22,32 @@ class WarpedTrajectory(BaseModel):
     invisible_fraction: tuple[float, ...] = Field(description="Fraction of invalid pixels per step.")
 
 
+class StaticCloudArtifact(BaseModel):
+    """The merged static cloud (paper, Eq. 8), built once by the expand stage: its warp fills every
+    trajectory and evaluation view, and the fit initialises the static Gaussians from it."""
+
+    model_config = _FROZEN
+    points: ArtifactRef = Field(description="npy float32 [N, 3]: positions, world metres.")
+    rgb: ArtifactRef = Field(description="npy uint8 [N, 3]: colours.")
+    spacing_m: ArtifactRef = Field(description="npy float32 [N]: the surface spacing each point stands for "
+                                               "(at least the voxel; its splat footprint).")
+    ply: ArtifactRef = Field(description="PLY of the same points (world metres, RGB), for viewers.")
+    num_points: int = Field(ge=1, description="Points in the cloud.")
+    voxel_size_m: float = Field(gt=0, description="Voxel of the merge.")
+
+    def refs(self) -> list[ArtifactRef]:
+        return [self.points, self.rgb, self.spacing_m, self.ply]
+
+
+class WarpedSplit(BaseModel):
+    """An evaluation split's views warped from the static cloud and the moving points of the training frame
+    nearest in time (the "warp" the prior fills for the warp + prior baseline)."""
+
+    model_config = _FROZEN
+    rgb: ArtifactRef = Field(description="npy uint8 [N, H, W, 3] in split order, 0 where invalid.")
+    valid: ArtifactRef = Field(description="npy bool [N, H, W], True where a point landed.")
+
+
 class ExpandStats(BaseModel):
     """Sizes and time of the view expansion."""
 
@@ -35,14 +61,16 @@ class ExpandStats(BaseModel):
 
 
 class ExpandArtifact(BaseModel):
-    """The warped videos of every trajectory, and the merged static cloud."""
+    """The merged static cloud, the warped videos of every trajectory and the warped evaluation views."""
 
     model_config = _FROZEN
-    schema_version: Literal[1] = 1
-    static_cloud: ArtifactRef = Field(description="PLY of the merged static cloud (world metres, RGB).")
+    schema_version: Literal[2] = 2
+    static_cloud: StaticCloudArtifact = Field(description="The merged static cloud, built once.")
     trajectories: tuple[WarpedTrajectory, ...] = Field(description="One warped video per trajectory.")
+    evaluation: dict[str, WarpedSplit] = Field(description="Every evaluation split with cameras, warped.")
     stats: ExpandStats
 
     def refs(self) -> list[ArtifactRef]:
         per_trajectory = [(t.rgb, t.valid, t.depth_m, t.video, t.preview) for t in self.trajectories]
-        return [self.static_cloud] + [r for refs in per_trajectory for r in refs]
+        per_split = [(w.rgb, w.valid) for w in self.evaluation.values()]
+        return self.static_cloud.refs() + [r for refs in per_trajectory + per_split for r in refs]

@@ -9,24 +9,27 @@ from pastel_core.artifacts.models import ArtifactRef
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
 
-class RefinedTrajectory(BaseModel):
-    """One trajectory's refined video V' (the prior's output)."""
+class FilledTrajectory(BaseModel):
+    """One trajectory's video V' as the prior filled it."""
 
     model_config = _FROZEN
     index: int = Field(ge=0, description="Trajectory index m - 1, as in the trajectory artifact.")
-    rgb: ArtifactRef = Field(description="npy uint8 [L, H, W, 3]: the refined video.")
-    video: ArtifactRef = Field(description="Lossless FFV1 (.mkv) of the refined video.")
-    preview: ArtifactRef = Field(description="MP4 preview: warped (invalid black) beside refined.")
+    rgb: ArtifactRef = Field(description="npy uint8 [L, H, W, 3]: the filled video.")
+    video: ArtifactRef = Field(description="Lossless FFV1 (.mkv) of the filled video.")
+    preview: ArtifactRef = Field(description="MP4 preview: warped (invalid black) beside filled.")
 
 
 class PriorArtifact(BaseModel):
-    """The refined videos of every trajectory."""
+    """The prior's fill of every trajectory's warped video and of every warped evaluation split."""
 
     model_config = _FROZEN
-    schema_version: Literal[1] = 1
+    schema_version: Literal[2] = 2
     backend: str = Field(description="Prior backend that produced the videos.")
-    trajectories: tuple[RefinedTrajectory, ...] = Field(description="One refined video per trajectory.")
+    trajectories: tuple[FilledTrajectory, ...] = Field(description="One filled video per trajectory.")
+    evaluation: dict[str, ArtifactRef] = Field(
+        description="npy uint8 [N, H, W, 3] per evaluation split, in split order: the warped views filled, each "
+                    "evaluation camera's frames one video (the warp + prior predictions).")
     seconds: float = Field(ge=0, description="Wall time of the stage.")
 
     def refs(self) -> list[ArtifactRef]:
-        return [r for t in self.trajectories for r in (t.rgb, t.video, t.preview)]
+        return [r for t in self.trajectories for r in (t.rgb, t.video, t.preview)] + list(self.evaluation.values())

@@ -14,10 +14,10 @@ from pastel_core.artifacts import expand, jobs, models, panorama, prior, report,
 DOCUMENTED: tuple[type[BaseModel], ...] = (
     models.ArtifactRef, models.Sim3, models.SceneSource, models.SplitArtifact, models.IngestStats,
     models.SceneArtifact, panorama.PanoramaStats, panorama.PanoramaArtifact, trajectory.CoverageReport,
-    trajectory.TrajectoryRecord, trajectory.TrajectoryArtifact, expand.WarpedTrajectory, expand.ExpandStats,
-    expand.ExpandArtifact, prior.RefinedTrajectory, prior.PriorArtifact, report.StageRecord, report.RunReport,
-    jobs.SceneOutcome, jobs.DatasetSummary, jobs.MetricComparison, jobs.BenchmarkRecord, jobs.AblationRow,
-    jobs.AblationTable,
+    trajectory.TrajectoryRecord, trajectory.TrajectoryArtifact, expand.StaticCloudArtifact, expand.WarpedTrajectory,
+    expand.WarpedSplit, expand.ExpandStats, expand.ExpandArtifact, prior.FilledTrajectory, prior.PriorArtifact,
+    report.StageRecord, report.RunReport, jobs.SceneOutcome, jobs.DatasetSummary, jobs.MetricComparison,
+    jobs.BenchmarkRecord, jobs.AblationRow, jobs.AblationTable,
 )
 
 

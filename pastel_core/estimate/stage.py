@@ -26,6 +26,7 @@ from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
 from pastel_core.estimate.rotation import rotation_only_poses
 from pastel_core.fileio.store import ArtifactStore
+from pastel_core.stages import Progress
 
 log = logging.getLogger(__name__)
 
@@ -105,7 +106,8 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
                                     "estimated": estimated, "metric_scale": False, "stats": stats})
 
 
-def estimate_scene(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, progress=None) -> SceneArtifact:
+def estimate_stage(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore,
+                   progress: Progress | None = None) -> SceneArtifact:
     """The scene with cameras, depth and dynamic masks present for its training split."""
     train = scene.splits["train"]
     estimated = dict(scene.estimated)

@@ -21,15 +21,13 @@ from pydantic import BaseModel, ConfigDict, Field
 from pastel_core.artifacts.evaluate import EvaluationArtifact, FrameScore, SplitScore
 from pastel_core.artifacts.gaussians import RenderArtifact
 from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
-from pastel_core.artifacts.panorama import PanoramaArtifact
+from pastel_core.artifacts.prior import PriorArtifact
+from pastel_core.errors import StageError
 from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, load_lpips
-from pastel_core.evaluate.predict import predict_splits
 from pastel_core.evaluate.protocols import DYCHECK_KEYS, Protocol, frame_metrics, get_protocol, mean_metrics
 from pastel_core.evaluate.table import metric_table
-from pastel_core.expand.stage import ExpandConfig
 from pastel_core.fileio.images import encode_png
 from pastel_core.fileio.store import ArtifactStore
-from pastel_core.prior.stage import PriorConfig
 
 
 class EvaluateConfig(BaseModel):
@@ -94,11 +92,12 @@ def score_split(method: str, split: SplitArtifact, pred: np.ndarray, truth: Trut
 PASTEL, FIT_ONLY = "pastel", "4DGS fit only (no prior)"
 
 
-def evaluate_stage(scene: SceneArtifact, panorama: PanoramaArtifact, rendered: RenderArtifact | None,
-                   cfg: EvaluateConfig, expand: ExpandConfig, prior: PriorConfig,
-                   store: ArtifactStore) -> EvaluationArtifact:
-    """Scores the 4D scene's renders (refined: ``pastel``; fitted only: the no-prior baseline) where they
-    exist, and the warp + prior predictions."""
+def evaluate_stage(scene: SceneArtifact, rendered: RenderArtifact | None, filled: PriorArtifact | None,
+                   cfg: EvaluateConfig, store: ArtifactStore) -> EvaluationArtifact:
+    """Scores the 4D scene's renders (refined: ``pastel``; fitted only: the no-prior baseline) and the warp +
+    prior predictions (the prior stage's fill of the warped evaluation views), those that are given."""
+    if rendered is None and filled is None:
+        raise StageError(f"scene {scene.source.name}: nothing to evaluate (neither renders nor prior fills given)")
     start = time.perf_counter()
     protocol = get_protocol(cfg.protocol)
     model, reason = lpips_or_reason(cfg)
@@ -107,9 +106,10 @@ def evaluate_stage(scene: SceneArtifact, panorama: PanoramaArtifact, rendered: R
     if rendered is not None:
         for key, label in (("refined", PASTEL), ("fit", FIT_ONLY)):
             methods[label] = {n: (store.get_array(r), r) for n, r in rendered.predictions.get(key, {}).items()}
-    warp_label = f"warp + {prior.backend} prior"
-    methods[warp_label] = {n: (refined, None) for n, (_, refined) in predict_splits(scene, panorama, cfg.splits,
-                                                                                    expand, prior, store).items()}
+    warp_label = None
+    if filled is not None:
+        warp_label = f"warp + {filled.backend} prior"
+        methods[warp_label] = {n: (store.get_array(r), r) for n, r in filled.evaluation.items()}
     truths = {n: Truth.load(scene.splits[n], store) for n in cfg.splits
               if n in scene.splits and scene.splits[n].rgb is not None}
     scores = []

@@ -1,5 +1,8 @@
-"""The view-expansion stage: every trajectory's warped video, invisible mask
-and warped depth (paper, Sec. 3.3, Eq. 8)."""
+"""Stage 5a, ``expand``: the merged static cloud, built once, and its warp
+(with the moving points of the source frame, paper, Sec. 3.3, Eq. 8) into
+every trajectory view, with the invisible mask and warped depth, and into
+every evaluation view (the warp the prior fills for the warp + prior
+predictions)."""
 
 import time
 
@@ -8,13 +11,13 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from pastel_core.artifacts.expand import ExpandArtifact, ExpandStats, WarpedTrajectory
-from pastel_core.artifacts.models import MediaType, SceneArtifact
+from pastel_core.artifacts.expand import ExpandArtifact, ExpandStats, WarpedSplit, WarpedTrajectory
+from pastel_core.artifacts.models import MediaType, SceneArtifact, SplitArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.errors import StageError
+from pastel_core.expand.cloud import publish_static_cloud
 from pastel_core.expand.points import Frames, StaticCloudStats, auto_voxel_size, merge_static_cloud, moving_points
 from pastel_core.expand.warp import SplatPoints, WarpedView, splat_points
-from pastel_core.fileio.ply import write_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_lossless_video, write_mp4
 
@@ -34,12 +37,6 @@ class ExpandConfig(BaseModel):
     preview_fps: float = Field(10.0, gt=0, description="Frame rate of the MP4 previews.")
     merge_static: bool = Field(True, description="Eq. 8: warp the static points of all frames; False: only frame "
                                                  "t_l's own points (Table 4, 'w/o view expansion').")
-
-    def cloud_only(self) -> "ExpandConfig":
-        """This config with every field the merged static cloud does not read at its default: what the fit
-        stage receives, so varying the view expansion never re-runs the fit."""
-        cloud = ("voxel_size_m", "voxel_pixels", "outlier_neighbours", "outlier_std_ratio", "chunk_frames")
-        return ExpandConfig(**{name: getattr(self, name) for name in cloud})
 
 
 def load_frames(scene: SceneArtifact, store: ArtifactStore) -> Frames:
@@ -68,18 +65,47 @@ def splat_view(points: SplatPoints, cam_from_world: Tensor, K: Tensor, width: in
                         max_radius_px=cfg.max_footprint_px)
 
 
-def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, cfg: ExpandConfig,
-                       store: ArtifactStore) -> ExpandArtifact:
+def warp_points(frames: Frames, static: SplatPoints, t: int, cached: tuple[int, SplatPoints] | None,
+                cfg: ExpandConfig) -> tuple[SplatPoints, tuple[int, SplatPoints]]:
+    """The points warped into a view at source frame t: the static cloud with frame t's moving points (only
+    frame t's own points without ``merge_static``); ``cached`` keeps the last frame's moving points, as views
+    often visit source frames in order."""
+    if cached is None or cached[0] != t:
+        cached = (t, moving_points(frames, t, static_too=not cfg.merge_static))
+    return (SplatPoints.concat([static, cached[1]]) if cfg.merge_static else cached[1]), cached
+
+
+def warp_split(split: SplitArtifact, train: SplitArtifact, frames: Frames, static: SplatPoints, cfg: ExpandConfig,
+               store: ArtifactStore) -> WarpedSplit:
+    """Each evaluation view warped at the training frame nearest its time."""
+    cams, Ks = store.get_array(split.cam_from_world), store.get_array(split.intrinsics)
+    rgb = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
+    valid = np.zeros((split.num_frames, split.height, split.width), bool)
+    cached = None
+    for i, t in enumerate(split.time_ids):
+        points, cached = warp_points(frames, static, train.nearest_frame(t), cached, cfg)
+        view = splat_view(points, torch.from_numpy(cams[i]), torch.from_numpy(Ks[i]), split.width, split.height, cfg)
+        rgb[i], valid[i] = view.rgb.numpy(), view.valid.numpy()
+    return WarpedSplit(rgb=store.put_array(rgb, f"{split.name} warped uint8 [N, H, W, 3], 0 = invalid"),
+                       valid=store.put_array(valid, f"{split.name} warped validity bool [N, H, W]"))
+
+
+def evaluation_splits(scene: SceneArtifact) -> list[SplitArtifact]:
+    """The splits besides ``train`` whose cameras are known: the views the evaluation scores."""
+    return [s for name, s in scene.splits.items()
+            if name != "train" and s.cam_from_world is not None and s.intrinsics is not None]
+
+
+def expand_stage(scene: SceneArtifact, plan: TrajectoryArtifact, cfg: ExpandConfig,
+                 store: ArtifactStore) -> ExpandArtifact:
     start = time.perf_counter()
     frames = load_frames(scene, store)
     static, cloud_stats = static_cloud(frames, cfg)
-    cloud_ref = store.put_file(MediaType.PLY, lambda p: write_ply(p, static.points_in_world.numpy().astype(np.float64),
-                                                                  static.rgb.numpy().astype(np.float64) / 255),
-                               "merged static cloud, world metres")
-    moving_t, moving = None, None  # steps visit source frames in order: keep the last one
+    cloud = publish_static_cloud(static, cloud_stats, store)
+    cached = None
     splatted = 0
     records = []
-    for record in trajectories.trajectories:
+    for record in plan.trajectories:
         poses = torch.from_numpy(store.get_array(record.cam_from_world))
         Ks = torch.from_numpy(store.get_array(record.intrinsics))
         steps = len(poses)
@@ -88,9 +114,7 @@ def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, c
         valid = np.zeros(shape, bool)
         depth = np.zeros(shape, np.float32)
         for step, t in enumerate(record.source_frames):
-            if t != moving_t:
-                moving_t, moving = t, moving_points(frames, t, static_too=not cfg.merge_static)
-            points = SplatPoints.concat([static, moving]) if cfg.merge_static else moving
+            points, cached = warp_points(frames, static, t, cached, cfg)
             view = splat_view(points, poses[step], Ks[step], record.width_px, record.height_px, cfg)
             rgb[step], valid[step], depth[step] = view.rgb.numpy(), view.valid.numpy(), view.depth_m.numpy()
             splatted += len(points.points_in_world)
@@ -106,7 +130,9 @@ def expand_views_stage(scene: SceneArtifact, trajectories: TrajectoryArtifact, c
                                    "warped video preview"),
             invisible_fraction=tuple(float(x) for x in 1.0 - valid.reshape(steps, -1).mean(1)),
         ))
+    evaluation = {split.name: warp_split(split, scene.splits["train"], frames, static, cfg, store)
+                  for split in evaluation_splits(scene)}
     stats = ExpandStats(num_static_points=cloud_stats.num_static_points, num_after_voxels=cloud_stats.num_after_voxels,
                         num_static_cloud=cloud_stats.num_after_outliers, voxel_size_m=cloud_stats.voxel_size_m,
                         points_splatted=splatted, seconds=time.perf_counter() - start)
-    return ExpandArtifact(static_cloud=cloud_ref, trajectories=tuple(records), stats=stats)
+    return ExpandArtifact(static_cloud=cloud, trajectories=tuple(records), evaluation=evaluation, stats=stats)

@@ -10,13 +10,13 @@ from pastel_core.fileio.store import ArtifactStore
 from pastel_core.gaussians.model import GaussianScene
 
 
-def save_scene(scene: GaussianScene, store: ArtifactStore, meaning: str) -> ArtifactRef:
+def save_checkpoint(scene: GaussianScene, store: ArtifactStore, meaning: str) -> ArtifactRef:
     buffer = io.BytesIO()
     np.savez(buffer, **scene.arrays())
     return store.put_bytes(buffer.getvalue(), MediaType.NPZ, meaning)
 
 
-def load_scene(ref: ArtifactRef, store: ArtifactStore) -> GaussianScene:
+def load_checkpoint(ref: ArtifactRef, store: ArtifactStore) -> GaussianScene:
     try:
         with np.load(store.verify(ref), allow_pickle=False) as data:
             return GaussianScene.from_arrays({k: data[k] for k in data.files})

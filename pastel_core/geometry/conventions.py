@@ -27,9 +27,16 @@ Depth
     dataset's world units; 0 marks an invalid pixel.
 
 Images
-    ``[H, W, 3]`` float32 in ``[0, 1]`` in memory; stored as uint8 PNG (sRGB
-    values as captured, no linearisation). Masks are ``[H, W]`` bool in memory,
-    PNG 0/255 on disk. Frames are indexed by integer ``t``; times ``time_s``.
+    RGB uint8 ``[H, W, 3]`` as stored and loaded (sRGB values as captured, no
+    linearisation): a split's frames are one npy uint8 ``[N, H, W, 3]`` in the
+    artifact store, read through a memory map; dataset image and video files
+    decode to uint8, and the panorama's colour is a uint8 PNG. A frame becomes
+    float32 in ``[0, 1]`` (``/ 255``) where a computation needs it: the fit's
+    targets, the prior's inputs (the warp marks invalid pixels -1), the depth
+    estimators. Renders are float32 in ``[0, 1]``, quantised to uint8 for
+    evaluation; metrics score float64 on the uint8 grid. Masks are ``[H, W]``
+    bool (npy bool in the store), PNG 0/255 in datasets. Frames are indexed by
+    integer ``t``; times ``time_s``.
 
 World and panorama
     The world frame is the dataset's own (DyCheck: the Record3D frame, metres;
@@ -39,9 +46,13 @@ World and panorama
     its +z axis along ``world_up``; longitude ``theta = atan2(y, x)`` in
     ``[-pi, pi)`` about +z with theta = 0 on the panorama +x axis, latitude
     ``phi = atan2(z, hypot(x, y))`` in ``[-pi/2, pi/2]``, positive up.
-    Equirectangular images are ``[H, 2H]`` by default with
+    Equirectangular images are ``[H, W]`` with
     ``u = (theta / 2pi + 0.5) W`` and ``v = (0.5 - phi / pi) H`` (paper, Sec.
-    3.1); the panorama resolution is a config field.
+    3.1), in continuous coordinates: pixel ``(i, j)`` covers
+    ``[j, j + 1) x [i, i + 1)``, its centre at ``(j + 0.5, i + 0.5)``. The
+    default is the paper's 2048 x 2048 (``PanoramaConfig.width_px`` /
+    ``height_px``), so a pixel spans twice the angle horizontally that it spans
+    vertically; ``[H, 2H]`` gives square pixels.
 """
 
 import math

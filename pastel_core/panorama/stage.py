@@ -47,7 +47,7 @@ class PanoramaConfig(BaseModel):
         return self.model_copy(update={"alpha_deg": 360.0 / num_directions})
 
 
-def build_panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: ArtifactStore) -> PanoramaArtifact:
+def panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: ArtifactStore) -> PanoramaArtifact:
     """The panorama of the training frames (``cfg.alpha_deg`` resolved: ``PanoramaConfig.for_directions``)."""
     if cfg.alpha_deg is None:
         raise ConfigError("panorama.alpha_deg is null (360 / M): resolve it with PanoramaConfig.for_directions(M)")

@@ -1,5 +1,6 @@
 """The generative-prior interface (paper, Sec. 3.3): a warped video in, the
-refined video out, at the same size.
+filled video out, at the same size (the paper calls it refined; pastel keeps
+"refine" for stage 6b).
 
 Backends are looked up by name and imported lazily (``make_prior``); none of
 them ever downloads anything. Inputs follow the paper's storage: values in
@@ -55,8 +56,8 @@ class PriorInputs:
 class Prior(Protocol):
     name: str
 
-    def refine(self, inputs: PriorInputs) -> Float[np.ndarray, "T H W 3"]:
-        """The refined video, float32 in [0, 1], the size of ``inputs.warped``."""
+    def fill(self, inputs: PriorInputs) -> Float[np.ndarray, "T H W 3"]:
+        """The filled video, float32 in [0, 1], the size of ``inputs.warped``."""
         ...
 
 

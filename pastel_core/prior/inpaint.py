@@ -1,6 +1,6 @@
 """``inpaint``: a classical prior that runs anywhere. OpenCV's Telea
 inpainting per frame, with a temporal term: inside the holes, each frame's
-fill is blended with the previous frame's refined value at the same pixel
+fill is blended with the previous frame's filled value at the same pixel
 (``temporal_weight``), so that a hole filled in one frame stays consistent
 in the next while the camera moves slowly along a trajectory."""
 
@@ -31,7 +31,7 @@ class InpaintPrior:
             raise ValueError(f"temporal_weight must be in [0, 1), got {temporal_weight}")
         self.radius_px, self.temporal_weight = radius_px, temporal_weight
 
-    def fill(self, video01: np.ndarray, holes: np.ndarray) -> np.ndarray:
+    def fill_holes(self, video01: np.ndarray, holes: np.ndarray) -> np.ndarray:
         """Fill ``holes`` [T, H, W] of a [T, H, W, 3] video in [0, 1] (values there are ignored)."""
         out = np.empty(video01.shape, np.float32)
         for t in range(len(video01)):
@@ -42,5 +42,5 @@ class InpaintPrior:
             out[t] = frame
         return out
 
-    def refine(self, inputs: PriorInputs) -> np.ndarray:
-        return self.fill(np.where(inputs.valid[..., None], inputs.warped, 0.0), ~inputs.valid)
+    def fill(self, inputs: PriorInputs) -> np.ndarray:
+        return self.fill_holes(np.where(inputs.valid[..., None], inputs.warped, 0.0), ~inputs.valid)

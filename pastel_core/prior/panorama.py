@@ -50,7 +50,7 @@ class PanoramaPrior:
         self.iterations = iterations
         self.inpaint = InpaintPrior(radius_px, temporal_weight)
 
-    def refine(self, inputs: PriorInputs) -> np.ndarray:
+    def fill(self, inputs: PriorInputs) -> np.ndarray:
         geo = inputs.geometry
         if geo is None or geo.panorama is None:
             raise ValueError("the panorama prior needs the views' cameras and the panorama (PriorInputs.geometry)")
@@ -72,4 +72,4 @@ class PanoramaPrior:
             colour, found = ray_lookup(pano, origin, dirs, self.iterations)
             video[t, ys[found], xs[found]] = colour[found].astype(np.float32) / 255.0
             holes[t, ys[found], xs[found]] = False
-        return self.inpaint.fill(video, holes)
+        return self.inpaint.fill_holes(video, holes)

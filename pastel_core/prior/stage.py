@@ -1,5 +1,7 @@
-"""The generative-prior stage: each trajectory's warped video refined by the
-configured backend (the ``panorama`` prior by default)."""
+"""Stage 5b, ``prior``: each trajectory's warped video filled by the
+configured backend (the ``panorama`` prior by default), and each evaluation
+camera's warped views filled the same way (the warp + prior predictions the
+evaluation scores)."""
 
 import time
 from pathlib import Path
@@ -7,16 +9,16 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pastel_core.artifacts.expand import ExpandArtifact
-from pastel_core.artifacts.models import MediaType, SceneArtifact
+from pastel_core.artifacts.expand import ExpandArtifact, WarpedSplit
+from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
-from pastel_core.artifacts.prior import PriorArtifact, RefinedTrajectory
+from pastel_core.artifacts.prior import FilledTrajectory, PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.expand.warp import paper_video
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_lossless_video, write_mp4
-from pastel_core.prior.base import PanoramaLookup, PriorInputs, ViewGeometry, make_prior
+from pastel_core.prior.base import PanoramaLookup, Prior, PriorInputs, ViewGeometry, make_prior
 
 
 class PriorConfig(BaseModel):
@@ -53,25 +55,50 @@ def panorama_lookup(panorama: PanoramaArtifact, store: ArtifactStore) -> Panoram
                           median_distance_m=panorama.median_distance_m)
 
 
-def refine_trajectories_stage(scene: SceneArtifact, panorama: PanoramaArtifact, plan: TrajectoryArtifact,
-                              expanded: ExpandArtifact, cfg: PriorConfig, store: ArtifactStore) -> PriorArtifact:
+def reference_frames(scene: SceneArtifact, cfg: PriorConfig, store: ArtifactStore) -> np.ndarray:
+    """The first ``cfg.num_reference`` input frames, float32 in [0, 1]: the prior's reference."""
+    frames = store.get_array(scene.splits["train"].rgb, mmap=True)
+    return np.asarray(frames[: cfg.num_reference], dtype=np.float32) / 255.0
+
+
+def fill(prior: Prior, rgb: np.ndarray, valid: np.ndarray, reference: np.ndarray, geometry: ViewGeometry,
+         cfg: PriorConfig) -> np.ndarray:
+    """One warped video (uint8, 0 where invalid) filled by the prior, uint8."""
+    filled = prior.fill(PriorInputs(paper_video(rgb, valid), valid, reference, cfg.prompt, geometry))
+    return np.round(np.clip(filled, 0, 1) * 255).astype(np.uint8)
+
+
+def fill_split(prior: Prior, split: SplitArtifact, warped: WarpedSplit, reference: np.ndarray,
+               lookup: PanoramaLookup | None, cfg: PriorConfig, store: ArtifactStore) -> ArtifactRef:
+    """A warped evaluation split filled, each evaluation camera's frames (in split order) one video."""
+    rgb, valid = store.get_array(warped.rgb), store.get_array(warped.valid)
+    cams, Ks = store.get_array(split.cam_from_world), store.get_array(split.intrinsics)
+    out = np.zeros_like(rgb)
+    for cam_id in sorted(set(split.camera_ids)):
+        sel = [i for i, c in enumerate(split.camera_ids) if c == cam_id]
+        out[sel] = fill(prior, rgb[sel], valid[sel], reference, ViewGeometry(cams[sel], Ks[sel], lookup), cfg)
+    return store.put_array(out, f"{split.name} warp + {cfg.backend} prior uint8 [N, H, W, 3]")
+
+
+def prior_stage(scene: SceneArtifact, panorama: PanoramaArtifact, plan: TrajectoryArtifact,
+                expanded: ExpandArtifact, cfg: PriorConfig, store: ArtifactStore) -> PriorArtifact:
     start = time.perf_counter()
     prior = make_prior(cfg.backend, **cfg.backend_options())
-    train = scene.splits["train"]
-    frames = store.get_array(train.rgb, mmap=True)
-    reference = np.asarray(frames[: cfg.num_reference], dtype=np.float32) / 255.0
+    reference = reference_frames(scene, cfg, store)
     lookup = panorama_lookup(panorama, store) if cfg.backend == "panorama" else None
     out = []
     for record, warped in zip(plan.trajectories, expanded.trajectories, strict=True):
         rgb, valid = store.get_array(warped.rgb), store.get_array(warped.valid)
         geometry = ViewGeometry(store.get_array(record.cam_from_world), store.get_array(record.intrinsics), lookup)
-        refined = prior.refine(PriorInputs(paper_video(rgb, valid), valid, reference, cfg.prompt, geometry))
-        refined_u8 = np.round(np.clip(refined, 0, 1) * 255).astype(np.uint8)
-        side_by_side = np.concatenate([np.where(valid[..., None], rgb, 0), refined_u8], axis=2).astype(np.uint8)
-        out.append(RefinedTrajectory(
-            index=record.index, rgb=store.put_array(refined_u8, f"refined video uint8 [L, H, W, 3] ({cfg.backend})"),
-            video=store.put_file(MediaType.MKV, lambda p, v=refined_u8: write_lossless_video(p, v, cfg.preview_fps),
-                                 "refined video, lossless"),
+        filled = fill(prior, rgb, valid, reference, geometry, cfg)
+        side_by_side = np.concatenate([np.where(valid[..., None], rgb, 0), filled], axis=2).astype(np.uint8)
+        out.append(FilledTrajectory(
+            index=record.index, rgb=store.put_array(filled, f"filled video uint8 [L, H, W, 3] ({cfg.backend})"),
+            video=store.put_file(MediaType.MKV, lambda p, v=filled: write_lossless_video(p, v, cfg.preview_fps),
+                                 "filled video, lossless"),
             preview=store.put_file(MediaType.MP4, lambda p, v=side_by_side: write_mp4(p, v, cfg.preview_fps),
-                                   "warped | refined preview")))
-    return PriorArtifact(backend=cfg.backend, trajectories=tuple(out), seconds=time.perf_counter() - start)
+                                   "warped | filled preview")))
+    evaluation = {name: fill_split(prior, scene.splits[name], warped, reference, lookup, cfg, store)
+                  for name, warped in expanded.evaluation.items()}
+    return PriorArtifact(backend=cfg.backend, trajectories=tuple(out), evaluation=evaluation,
+                         seconds=time.perf_counter() - start)

@@ -146,7 +146,7 @@ class TrajectoryCrafterPrior:
         pipe.enable_model_cpu_offload()
         return pipe
 
-    def refine(self, inputs: PriorInputs) -> np.ndarray:  # pragma: no cover - GPU path, see check()
+    def fill(self, inputs: PriorInputs) -> np.ndarray:  # pragma: no cover - GPU path, see check()
         self.check()
         import torch
 

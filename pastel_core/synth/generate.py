@@ -170,6 +170,105 @@ def _render_eval(
     return items
 
 
+def _render_eval_splits(
+    root: Path,
+    shader: SceneShader,
+    rig: CameraRig,
+    cfg: SynthConfig,
+    train_depth_m: torch.Tensor,
+    out: writer.BackgroundWriter,
+) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """Write the validation cameras (1, 2) and the beyond cameras (3, ...); returns their items."""
+    val_items = _render_eval(
+        root,
+        "val",
+        [1, 2],
+        rig.val_cam_from_world,
+        rig.val_time_ids.tolist(),
+        shader,
+        rig,
+        cfg,
+        train_depth_m,
+        out,
+    )
+    beyond_ids = list(range(3, 3 + rig.beyond_cam_from_world.shape[0]))
+    beyond_items = _render_eval(
+        root,
+        "beyond",
+        beyond_ids,
+        rig.beyond_cam_from_world,
+        rig.beyond_time_ids.tolist(),
+        shader,
+        rig,
+        cfg,
+        train_depth_m,
+        out,
+    )
+    return val_items, beyond_items
+
+
+def _write_splits(
+    root: Path,
+    train_items: list[tuple[int, int]],
+    val_items: list[tuple[int, int]],
+    beyond_items: list[tuple[int, int]],
+) -> None:
+    """``splits/*.json``, ``dataset.json`` and ``metadata.json``: which item is in which split."""
+    train_names = writer.write_split(root, "train", train_items)
+    val_names = writer.write_split(root, "val", val_items)
+    beyond_names = writer.write_split(root, "beyond", beyond_items)
+    writer.write_dataset_json(root, train_names, val_names, beyond_names)
+    writer.write_metadata_json(root, train_items + val_items + beyond_items)
+
+
+def _write_normalisation(root: Path, scene: SynthScene, cfg: SynthConfig, train_depth_m: torch.Tensor) -> None:
+    """``scene.json`` and ``extra.json``: DyCheck's normalisation p' = (p - center) scale, which takes the
+    look-at point to 0 and the room's half extent to 1, the near and far planes, the bounding box."""
+    center = torch.tensor(scene.lookat_m, dtype=torch.float64)
+    scale = 1.0 / max(scene.room_half_extent_m)
+    writer.write_scene_json(
+        root,
+        center.tolist(),
+        scale,
+        0.9 * float(train_depth_m.min()),
+        1.1 * float(train_depth_m.max()),
+    )
+    room_min, room_max = scene.room_bounds_m()
+    writer.write_extra_json(
+        root,
+        factor=EVAL_FACTOR,
+        fps=cfg.fps,
+        bbox_normalised=[
+            ((room_min - center) * scale).tolist(),
+            ((room_max - center) * scale).tolist(),
+        ],
+        lookat_normalised=((center - center) * scale).tolist(),
+        up=list(SYNTH_WORLD_UP),
+    )
+
+
+def _write_provenance(
+    root: Path, preset: SynthPreset, seed: int, scene: SynthScene, rig: CameraRig, cfg: SynthConfig
+) -> None:
+    """How the scene was made: generator version, preset, seed, config, the objects drawn, the rig."""
+    writer.write_provenance(
+        root,
+        {
+            "generator": GENERATOR_VERSION,
+            "torch_version": torch.__version__,
+            "preset": preset.value,
+            "seed": int(seed),
+            "config": cfg.model_dump(mode="json"),
+            "objects": scene.describe(),
+            "lookat_m": list(scene.lookat_m),
+            "intrinsics_pastel": rig.K.tolist(),
+            "train_arc_deg": rig.arc_deg,
+            "train_radius_m": rig.radius_m,
+            "duration_s": cfg.num_train_frames / cfg.fps,
+        },
+    )
+
+
 def generate_scene(
     out_dir: Path,
     preset: SynthPreset | str = "tiny",
@@ -198,86 +297,15 @@ def generate_scene(
     shader = SceneShader(scene)
     with writer.staging_dir(out_dir) as root:
         train_items = [(0, t) for t in rig.train_time_ids.tolist()]
-        beyond_ids = list(range(3, 3 + rig.beyond_cam_from_world.shape[0]))
         with writer.BackgroundWriter() as out:
             train_depth_m = _render_train(root, shader, rig, cfg, out)
-            log.info(
-                "synth %s seed %d: %d train frames in %.1f s",
-                preset.value,
-                seed,
-                len(train_items),
-                time.perf_counter() - start,
-            )
-            val_items = _render_eval(
-                root,
-                "val",
-                [1, 2],
-                rig.val_cam_from_world,
-                rig.val_time_ids.tolist(),
-                shader,
-                rig,
-                cfg,
-                train_depth_m,
-                out,
-            )
-            beyond_items = _render_eval(
-                root,
-                "beyond",
-                beyond_ids,
-                rig.beyond_cam_from_world,
-                rig.beyond_time_ids.tolist(),
-                shader,
-                rig,
-                cfg,
-                train_depth_m,
-                out,
-            )
-
-        train_names = writer.write_split(root, "train", train_items)
-        val_names = writer.write_split(root, "val", val_items)
-        beyond_names = writer.write_split(root, "beyond", beyond_items)
-        writer.write_dataset_json(root, train_names, val_names, beyond_names)
-        writer.write_metadata_json(root, train_items + val_items + beyond_items)
-
-        # DyCheck normalisation p' = (p - center) scale: look-at point to 0, room radius to 1.
-        center = torch.tensor(scene.lookat_m, dtype=torch.float64)
-        scale = 1.0 / max(scene.room_half_extent_m)
-        writer.write_scene_json(
-            root,
-            center.tolist(),
-            scale,
-            0.9 * float(train_depth_m.min()),
-            1.1 * float(train_depth_m.max()),
-        )
-        room_min, room_max = scene.room_bounds_m()
-        writer.write_extra_json(
-            root,
-            factor=EVAL_FACTOR,
-            fps=cfg.fps,
-            bbox_normalised=[
-                ((room_min - center) * scale).tolist(),
-                ((room_max - center) * scale).tolist(),
-            ],
-            lookat_normalised=((center - center) * scale).tolist(),
-            up=list(SYNTH_WORLD_UP),
-        )
+            log.info("synth %s seed %d: %d train frames in %.1f s", preset.value, seed, len(train_items),
+                     time.perf_counter() - start)
+            val_items, beyond_items = _render_eval_splits(root, shader, rig, cfg, train_depth_m, out)
+        _write_splits(root, train_items, val_items, beyond_items)
+        _write_normalisation(root, scene, cfg, train_depth_m)
         seconds = time.perf_counter() - start
-        writer.write_provenance(
-            root,
-            {
-                "generator": GENERATOR_VERSION,
-                "torch_version": torch.__version__,
-                "preset": preset.value,
-                "seed": int(seed),
-                "config": cfg.model_dump(mode="json"),
-                "objects": scene.describe(),
-                "lookat_m": list(scene.lookat_m),
-                "intrinsics_pastel": rig.K.tolist(),
-                "train_arc_deg": rig.arc_deg,
-                "train_radius_m": rig.radius_m,
-                "duration_s": cfg.num_train_frames / cfg.fps,
-            },
-        )
+        _write_provenance(root, preset, seed, scene, rig, cfg)
     log.info("synth %s %s seed %d written to %s in %.1f s", preset.value, cfg.shape.value, seed, out_dir, seconds)
     return SynthSummary(
         out_dir=out_dir,

@@ -14,7 +14,7 @@
    on the paper's 2048 x 2048 panorama, whose pixels span twice the angle
    horizontally that they span vertically, a fixed pixel step would move
    vertical views by only alpha / 2 (measured: that reading loses to the
-   linear baseline on coverage, see the issue notes). The novel camera sits
+   linear baseline on coverage). The novel camera sits
    at the start camera's distance from P^c, opposite the moved view point,
    and looks at P^c with the world up: its view has moved by alpha along d_m,
    beyond the edge of what the start camera saw.

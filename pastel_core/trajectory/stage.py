@@ -116,8 +116,8 @@ def _figures(store: ArtifactStore, panorama: PanoramaArtifact, geo: PanoramaGeom
             for name, image in (("panorama", rgb_fig), ("coverage", cov_fig), ("top_view", top))}
 
 
-def plan_trajectories_stage(scene: SceneArtifact, panorama: PanoramaArtifact, cfg: TrajectoryConfig,
-                            store: ArtifactStore) -> TrajectoryArtifact:
+def trajectory_stage(scene: SceneArtifact, panorama: PanoramaArtifact, cfg: TrajectoryConfig,
+                     store: ArtifactStore) -> TrajectoryArtifact:
     train = scene.splits["train"]
     cam_from_world = torch.from_numpy(store.get_array(train.cam_from_world))
     K = torch.from_numpy(store.get_array(train.intrinsics))

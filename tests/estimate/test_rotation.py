@@ -9,14 +9,14 @@ import torch
 
 from pastel_core.errors import StageError
 from pastel_core.estimate.rotation import project_to_rotation, rotation_only_poses
-from pastel_core.estimate.stage import EstimateConfig, estimate_scene
+from pastel_core.estimate.stage import EstimateConfig, estimate_stage
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import axis_angle_to_rotmat
 from pastel_core.scenes.casual import CasualConfig
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -57,8 +57,8 @@ def test_a_blank_clip_is_a_clear_error():
 def test_the_cockatoo_video_falls_back_to_a_rotating_camera(tmp_path):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     cfg = IngestConfig(casual=CasualConfig(frame_step=10, max_frames=16, max_side_px=240))
-    scene = ingest_scene(describe_scene(DATA / "video" / "cockatoo.mp4"), cfg, store)
-    out = estimate_scene(scene, EstimateConfig(), store)
+    scene = ingest_stage(describe_scene(DATA / "video" / "cockatoo.mp4"), cfg, store)
+    out = estimate_stage(scene, EstimateConfig(), store)
     assert out.estimated["poses"].startswith("rotation-only fallback (structure from motion registered")
     assert out.estimated["depth"] == "constant (rotation only)" and not out.metric_scale
     train = out.splits["train"]

@@ -5,27 +5,27 @@ import pytest
 
 from pastel_core.errors import StageError
 from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
-from pastel_core.estimate.stage import EstimateConfig, estimate_scene
+from pastel_core.estimate.stage import EstimateConfig, estimate_stage
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.casual import CasualConfig
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from pastel_core.synth import export
 
 
 def _ingest(path, tmp_path, factor=1):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    return ingest_scene(describe_scene(path), IngestConfig(factor=factor, require_depth=False), store), store
+    return ingest_stage(describe_scene(path), IngestConfig(factor=factor, require_depth=False), store), store
 
 
 def test_a_complete_scene_comes_out_unchanged(tiny_ingested):
     scene, store = tiny_ingested
-    assert estimate_scene(scene, EstimateConfig(), store) is scene
+    assert estimate_stage(scene, EstimateConfig(), store) is scene
 
 
 def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
     scene, store = tiny_ingested
-    out = estimate_scene(scene, EstimateConfig(dynamic_mask="flow"), store)
+    out = estimate_stage(scene, EstimateConfig(dynamic_mask="flow"), store)
     assert out.estimated == {"dynamic_mask": "flow-dis"}
     train = out.splits["train"]
     assert train.dynamic_mask != scene.splits["train"].dynamic_mask
@@ -38,7 +38,7 @@ def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
 def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_path):
     kubric = export.export_kubric(demo_train["root"], tmp_path / "scn00001")
     scene, store = _ingest(kubric, tmp_path)
-    out = estimate_scene(scene, EstimateConfig(poses="colmap"), store)
+    out = estimate_stage(scene, EstimateConfig(poses="colmap"), store)
     assert out.metric_scale and "scaled" in out.estimated["poses"] and "colmap (48/48 registered" in out.estimated[
         "poses"]
     err = trajectory_error(store.get_array(out.splits["train"].cam_from_world), demo_train["cam_from_world"])
@@ -51,14 +51,14 @@ def estimated_video(demo_train, tmp_path_factory):
     tmp_path = tmp_path_factory.mktemp("video")
     images = export.export_images(demo_train["root"], tmp_path / "frames")
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    scene = ingest_scene(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
-    return scene, estimate_scene(scene, EstimateConfig(), store), store
+    scene = ingest_stage(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
+    return scene, estimate_stage(scene, EstimateConfig(), store), store
 
 
 def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     scene, out, store = estimated_video
     with pytest.raises(StageError, match="poses='dataset' but the dataset has no camera poses"):
-        estimate_scene(scene, EstimateConfig(poses="dataset"), store)
+        estimate_stage(scene, EstimateConfig(poses="dataset"), store)
     assert set(out.estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"} and not out.metric_scale
     assert out.estimated["poses"].startswith("colmap (16/16 registered")
     train = out.splits["train"]
@@ -93,4 +93,4 @@ def test_dataset_masks_required_but_absent(demo_train, tmp_path):
     no_masks = scene.model_copy(update={"splits": {"train": scene.splits["train"].model_copy(
         update={"dynamic_mask": None})}})
     with pytest.raises(StageError, match="dynamic_mask='dataset' but the dataset has none"):
-        estimate_scene(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), store)
+        estimate_stage(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), store)

@@ -14,20 +14,20 @@ from pastel_core.errors import SceneError
 from pastel_core.evaluate.folder import evaluate_folder
 from pastel_core.evaluate.metrics import psnr, ssim
 from pastel_core.evaluate.stage import EvaluateConfig, evaluate_stage
-from pastel_core.expand.stage import ExpandConfig
 from pastel_core.fileio.images import read_png
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
-from pastel_core.prior.stage import PriorConfig
+from pastel_core.prior.stage import PriorConfig, prior_stage
 
 
-def test_the_stage_scores_val_and_beyond(tiny_ingested):
-    scene, store = tiny_ingested
-    pano = build_panorama_stage(scene, PanoramaConfig(), store)
-    result = evaluate_stage(scene, pano, None, EvaluateConfig(), ExpandConfig(), PriorConfig(), store)
+def test_the_stage_scores_val_and_beyond(tiny_expanded):
+    scene, store = tiny_expanded.scene, tiny_expanded.store
+    filled = prior_stage(scene, tiny_expanded.panorama, tiny_expanded.plan, tiny_expanded.expanded, PriorConfig(),
+                         store)
+    result = evaluate_stage(scene, None, filled, EvaluateConfig(), store)
     val, beyond = result.splits
     assert (val.split, beyond.split) == ("val", "beyond") and result.protocol == "dycheck"
     assert val.method == result.primary == "warp + panorama prior"  # no 4D scene renders given
     assert len(val.frames) == scene.splits["val"].num_frames
+    assert val.predictions == filled.evaluation["val"]  # the prior stage's fill, scored as stored
     pred, gt = store.get_array(val.predictions), store.get_array(scene.splits["val"].rgb)
     covisible = store.get_array(scene.splits["val"].covisible)
     first = val.frames[0].metrics

@@ -5,24 +5,16 @@ object comes from the step's own source frame, unvoxelised."""
 import cv2
 import numpy as np
 import pytest
+import torch
 
-from pastel_core.expand.stage import ExpandConfig, expand_views_stage
-from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.expand.cloud import load_static_cloud
+from pastel_core.expand.stage import ExpandConfig, expand_stage, load_frames, static_cloud
 from pastel_core.fileio.video import read_video
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
-from pastel_core.scenes.source import describe_scene
-from pastel_core.trajectory.config import TrajectoryConfig
-from pastel_core.trajectory.stage import plan_trajectories_stage
 
 
 @pytest.fixture(scope="module")
-def expanded(tiny_scene, tmp_path_factory):
-    store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("expand") / "store"))
-    scene = ingest_scene(describe_scene(tiny_scene), IngestConfig(), store)
-    panorama = build_panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
-    plan = plan_trajectories_stage(scene, panorama, TrajectoryConfig(compare_baselines=False), store)
-    return scene, plan, expand_views_stage(scene, plan, ExpandConfig(), store), store
+def expanded(tiny_expanded):
+    return tiny_expanded.scene, tiny_expanded.plan, tiny_expanded.expanded, tiny_expanded.store
 
 
 def test_first_step_reproduces_the_input_frame(expanded):
@@ -66,7 +58,7 @@ def test_outputs_are_consistent_and_previews_play(expanded, tmp_path):
 def test_without_view_expansion_only_the_frames_own_points_are_warped(expanded):
     """Table 4 'w/o view expansion': no merged static cloud, so more of each view is invisible."""
     scene, plan, art, store = expanded
-    alone = expand_views_stage(scene, plan, ExpandConfig(merge_static=False), store)
+    alone = expand_stage(scene, plan, ExpandConfig(merge_static=False), store)
     merged_invisible = np.mean([np.mean(t.invisible_fraction) for t in art.trajectories])
     alone_invisible = np.mean([np.mean(t.invisible_fraction) for t in alone.trajectories])
     assert alone_invisible > merged_invisible + 0.01
@@ -77,6 +69,32 @@ def test_without_view_expansion_only_the_frames_own_points_are_warped(expanded):
     assert valid_alone.mean() > 0.9 * valid_merged.mean(), first.index
 
 
-def test_fit_sees_only_the_static_cloud_fields():
-    cfg = ExpandConfig(merge_static=False, max_footprint_px=5, voxel_pixels=2.0)
-    assert cfg.cloud_only() == ExpandConfig(voxel_pixels=2.0)
+def test_the_static_cloud_is_published_once_exactly(expanded):
+    """The cloud the fit reads back is the merge itself, bit for bit, and a variant of the expansion that
+    does not touch the merge publishes the very same cloud (so the fit's cache key is shared)."""
+    scene, plan, art, store = expanded
+    merged, stats = static_cloud(load_frames(scene, store), ExpandConfig())
+    loaded = load_static_cloud(art.static_cloud, store)
+    for name in ("points_in_world", "rgb", "spacing_m"):
+        assert torch.equal(getattr(loaded, name), getattr(merged, name)), name
+    assert art.static_cloud.num_points == stats.num_after_outliers == art.stats.num_static_cloud
+    variant = expand_stage(scene, plan, ExpandConfig(max_footprint_px=5, footprint_coverage=2.0), store)
+    assert variant.static_cloud == art.static_cloud
+    assert variant.trajectories != art.trajectories
+
+
+def test_every_evaluation_view_is_warped(expanded):
+    """val and beyond are warped like trajectory views, each at the training frame nearest its time: where a
+    val view is covisible with the training frames, the warp shows what the val camera saw."""
+    scene, plan, art, store = expanded
+    assert set(art.evaluation) == {"val", "beyond"}
+    val = scene.splits["val"]
+    rgb, valid = store.get_array(art.evaluation["val"].rgb), store.get_array(art.evaluation["val"].valid)
+    assert rgb.shape == (val.num_frames, val.height, val.width, 3) and (rgb[~valid] == 0).all()
+    truth, covisible = store.get_array(val.rgb), store.get_array(val.covisible)
+    seen = valid & covisible
+    mse = ((rgb.astype(np.float64) - truth)[seen] ** 2).mean()
+    assert seen.mean() > 0.3
+    # 18 dB on tiny (1-pixel voxels average its textures, as for a trajectory's first step); a wrong camera or
+    # a wrong time scores about 10
+    assert 10 * np.log10(255**2 / mse) > 15

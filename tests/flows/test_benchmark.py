@@ -1,6 +1,6 @@
 """``benchmark`` twice: the second night is compared with the first and with the
 paper; a doctored better past makes the third night a flagged regression
-(``pastel benchmark`` exits 3)."""
+(``pastel nightly`` exits 3)."""
 
 import json
 
@@ -54,7 +54,7 @@ def test_regression_is_flagged_and_the_cli_exits_3(two_nights, tiny_scene, tmp_p
     doctored = json.loads(history[-1].read_text())
     doctored["summary"]["mean_metrics"]["psnr"] += 1.0  # last night was 1 dB better
     history[-1].write_text(json.dumps(doctored))
-    result = pastel("benchmark", tiny_scene, "--out", work / "out", "--store", store.root, "--work",
+    result = pastel("nightly", tiny_scene, "--out", work / "out", "--store", store.root, "--work",
                      tmp_path / "work", "--dataset", "dycheck", "--preset", "smoke")
     assert result.returncode == 3, result.stderr[-3000:]
     assert "**REGRESSION**" in result.stdout and "| psnr |" in result.stdout

@@ -5,31 +5,29 @@ import numpy as np
 import pytest
 import torch
 
-from pastel_core.expand.stage import ExpandConfig
-from pastel_core.gaussians.checkpoint import load_scene
-from pastel_core.gaussians.fit import FitConfig
-from pastel_core.gaussians.stage import fit_stage
+from pastel_core.fit.stage import FitConfig, fit_stage
+from pastel_core.gaussians.checkpoint import load_checkpoint
 
 
-def test_fit_learns_the_frames_deterministically(tiny_ingested):
-    scene, store = tiny_ingested
+def test_fit_learns_the_frames_deterministically(tiny_expanded):
+    scene, cloud, store = tiny_expanded.scene, tiny_expanded.expanded.static_cloud, tiny_expanded.store
     cfg = FitConfig(steps=150, densify_from=40, densify_every=50, densify_until=120)  # at steps 49 and 99
     calls = []
-    first = fit_stage(scene, cfg, ExpandConfig(), store, progress=lambda done, total, terms: calls.append(done))
-    second = fit_stage(scene, cfg, ExpandConfig(), store)
+    first = fit_stage(scene, cloud, cfg, store, progress=lambda done, total, terms: calls.append(done))
+    second = fit_stage(scene, cloud, cfg, store)
     assert calls[-1] == 150 and len(calls) == 150
     stats = first.stats
     assert stats.final_train_psnr > stats.initial_train_psnr + 5, stats
     assert stats.num_dynamic > 0 and stats.num_static > 0 and len(stats.densify_events) == 2
-    a, b = load_scene(first.checkpoint, store).arrays(), load_scene(second.checkpoint, store).arrays()
+    a, b = load_checkpoint(first.checkpoint, store).arrays(), load_checkpoint(second.checkpoint, store).arrays()
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)  # deterministic on CPU
     assert store.get_bytes(first.figures["loss_curve"])[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
-def test_fit_runs_on_cuda(tiny_ingested):  # pragma: no cover - no GPU in CI
-    scene, store = tiny_ingested
+def test_fit_runs_on_cuda(tiny_expanded):  # pragma: no cover - no GPU in CI
+    scene, cloud, store = tiny_expanded.scene, tiny_expanded.expanded.static_cloud, tiny_expanded.store
     cfg = FitConfig(steps=100, densify_from=40, densify_every=50, device="cuda")
-    stats = fit_stage(scene, cfg, ExpandConfig(), store).stats
+    stats = fit_stage(scene, cloud, cfg, store).stats
     assert stats.final_train_psnr > stats.initial_train_psnr + 3

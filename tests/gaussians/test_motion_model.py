@@ -7,8 +7,9 @@ import math
 import numpy as np
 import torch
 
+from pastel_core.fit.config import FitConfig
+from pastel_core.fit.loop import make_optimizer
 from pastel_core.gaussians.densify import DensifyConfig, densify_set
-from pastel_core.gaussians.fit import FitConfig, make_optimizer
 from pastel_core.gaussians.init import kmeans
 from pastel_core.gaussians.model import GaussianScene, GaussianSet
 from pastel_core.gaussians.motion import MotionBases

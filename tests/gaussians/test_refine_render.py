@@ -7,12 +7,12 @@ import numpy as np
 import torch
 
 from pastel_core.fileio.splat_ply import SH_C0, read_splat_ply, write_splat_ply
-from pastel_core.gaussians.fit import rgb_loss
+from pastel_core.fit.loop import rgb_loss
 from pastel_core.gaussians.model import GaussianScene, GaussianSet
 from pastel_core.gaussians.motion import MotionBases
-from pastel_core.gaussians.refine import refine_masks
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import look_at
+from pastel_core.refine.stage import refine_masks
 
 
 def test_the_refine_loss_has_no_gradient_outside_the_mask():

@@ -45,13 +45,13 @@ def test_inputs_follow_the_papers_storage():
 def test_inpaint_fills_only_the_holes_and_keeps_them_consistent_in_time():
     warped, valid = _video()
     warped[:] = np.where(valid[..., None], 0.25, -1.0)  # a flat frame: the fill must be flat too
-    out = make_prior("inpaint").refine(PriorInputs(warped, valid, warped[:1].clip(0)))
+    out = make_prior("inpaint").fill(PriorInputs(warped, valid, warped[:1].clip(0)))
     assert out.shape == warped.shape and out.dtype == np.float32
     np.testing.assert_array_equal(out[valid], warped[valid])
     np.testing.assert_allclose(out[~valid], 0.25, atol=1 / 255)
     noisy, valid = _video(seed=1)
-    smooth = make_prior("inpaint", temporal_weight=0.9).refine(PriorInputs(noisy, valid, noisy[:1].clip(0)))
-    rough = make_prior("inpaint", temporal_weight=0.0).refine(PriorInputs(noisy, valid, noisy[:1].clip(0)))
+    smooth = make_prior("inpaint", temporal_weight=0.9).fill(PriorInputs(noisy, valid, noisy[:1].clip(0)))
+    rough = make_prior("inpaint", temporal_weight=0.0).fill(PriorInputs(noisy, valid, noisy[:1].clip(0)))
     change = lambda v: np.abs(np.diff(v, axis=0))[:, ~valid[0]].mean()  # noqa: E731
     assert change(smooth) < change(rough)
 
@@ -86,11 +86,11 @@ def test_panorama_prior_fills_holes_from_the_panorama():
                   torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64)).numpy()
     warped, valid = _video(num=1)
     geometry = ViewGeometry(cam, K[None], pano)
-    out = make_prior("panorama").refine(PriorInputs(warped, valid, warped.clip(0), None, geometry))
+    out = make_prior("panorama").fill(PriorInputs(warped, valid, warped.clip(0), None, geometry))
     np.testing.assert_array_equal(out[valid], warped[valid])
     ys, xs = np.nonzero(~valid[0])
     rays = (np.linalg.inv(K) @ np.stack([xs, ys, np.ones_like(xs)]).astype(float)).T @ cam[0, :3, :3]
     expected, _ = ray_lookup(pano, np.zeros_like(rays), rays / np.linalg.norm(rays, axis=1, keepdims=True), 1)
     np.testing.assert_allclose(out[0, ys, xs], expected / 255.0, atol=1e-6)
     with pytest.raises(ValueError, match="needs the views"):
-        make_prior("panorama").refine(PriorInputs(warped, valid, warped.clip(0)))
+        make_prior("panorama").fill(PriorInputs(warped, valid, warped.clip(0)))

@@ -84,7 +84,7 @@ def test_without_cuda_the_error_says_so():
     with pytest.raises(StageError, match="needs a CUDA GPU"):
         prior.check()
     with pytest.raises(StageError, match="needs a CUDA GPU"):
-        prior.refine(_inputs(num=2, height=16, width=16)[0])
+        prior.fill(_inputs(num=2, height=16, width=16)[0])
 
 
 def test_config_reaches_the_backend(tmp_path):

@@ -5,10 +5,10 @@ import shutil
 
 import pytest
 
-from pastel_core.estimate.stage import EstimateConfig, estimate_scene
+from pastel_core.estimate.stage import EstimateConfig, estimate_stage
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene, printable_path
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from pastel_core.synth import export
 from tests.reliability.corpus import CASES
 
@@ -24,7 +24,7 @@ def bases(tiny_scene, tmp_path_factory):
 def filled_store(tiny_scene, tmp_path_factory):
     """A store that already holds a good scene: no failure may damage it."""
     store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("filled") / "store"))
-    scene = ingest_scene(describe_scene(tiny_scene), IngestConfig(), store)
+    scene = ingest_stage(describe_scene(tiny_scene), IngestConfig(), store)
     return store, scene.refs()
 
 
@@ -43,9 +43,9 @@ def test_broken_input_is_a_typed_error_naming_the_file(case, bases, filled_store
     scene_path = case.breaker(work)
     store, refs = filled_store
     with pytest.raises(case.error, match=case.match) as info:
-        scene = ingest_scene(describe_scene(scene_path), IngestConfig(require_depth=True), store)
+        scene = ingest_stage(describe_scene(scene_path), IngestConfig(require_depth=True), store)
         if case.estimate:
-            estimate_scene(scene, EstimateConfig(), store)
+            estimate_stage(scene, EstimateConfig(), store)
         else:
             pytest.fail(f"{case.name}: ingest accepted the broken input")
     error = info.value

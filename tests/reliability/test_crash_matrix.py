@@ -5,6 +5,7 @@ gives the outputs of an uninterrupted run, byte for byte."""
 import pytest
 
 from bench.reliability import crash_matrix
+from flows.environment import child_environment
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1800)]
 
@@ -14,7 +15,7 @@ SAMPLE = ("panorama", "fit", "evaluate")
 
 
 def test_sigkill_inside_stages_then_resume_equals_uninterrupted(tiny_scene, tmp_path):
-    summary = crash_matrix(tiny_scene, tmp_path, stages=SAMPLE, trials=1, seed=1)
+    summary = crash_matrix(tiny_scene, tmp_path, stages=SAMPLE, trials=1, seed=1, child_environment=child_environment)
     assert summary["uninterrupted_runs_identical"]
     for result in summary["results"]:
         assert result["killed_by_signal"] and result["killed_in"] == result["stage"], result  # aimed, landed

@@ -9,8 +9,8 @@ import pytest
 from pastel_core.errors import SceneError
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.dycheck import open_dycheck
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
 
 @pytest.fixture
@@ -66,7 +66,7 @@ def test_missing_scene_json_and_not_a_scene(meta_copy, tmp_path):
 
 def test_ingest_without_images_names_the_first_missing_image(meta_copy, tmp_path):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    _expect("rgb/2x/0_00000.png", "missing", ingest_scene, describe_scene(meta_copy), IngestConfig(), store)
+    _expect("rgb/2x/0_00000.png", "missing", ingest_stage, describe_scene(meta_copy), IngestConfig(), store)
 
 
 def test_wrong_image_size(tiny_scene_copy, tmp_path):
@@ -75,7 +75,7 @@ def test_wrong_image_size(tiny_scene_copy, tmp_path):
     path = tiny_scene_copy / "rgb" / "2x" / "0_00003.png"
     write_png(path, read_png(path)[:-2])
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    _expect("rgb/2x/0_00003.png", "size", ingest_scene, describe_scene(tiny_scene_copy), IngestConfig(), store)
+    _expect("rgb/2x/0_00003.png", "size", ingest_stage, describe_scene(tiny_scene_copy), IngestConfig(), store)
 
 
 def test_bad_depth(tiny_scene_copy, tmp_path):
@@ -84,14 +84,14 @@ def test_bad_depth(tiny_scene_copy, tmp_path):
     depth[0, 0] = np.nan
     np.save(path, depth)
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    _expect("depth/2x/0_00002.npy", "non-finite", ingest_scene, describe_scene(tiny_scene_copy), IngestConfig(), store)
+    _expect("depth/2x/0_00002.npy", "non-finite", ingest_stage, describe_scene(tiny_scene_copy), IngestConfig(), store)
     depth[0, 0] = -1.0
     np.save(path, depth)
-    _expect("depth/2x/0_00002.npy", "negative", ingest_scene, describe_scene(tiny_scene_copy), IngestConfig(), store)
+    _expect("depth/2x/0_00002.npy", "negative", ingest_stage, describe_scene(tiny_scene_copy), IngestConfig(), store)
 
 
 def test_truncated_png(tiny_scene_copy, tmp_path):
     path = tiny_scene_copy / "rgb" / "2x" / "1_00000.png"
     path.write_bytes(path.read_bytes()[:40])
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    _expect("rgb/2x/1_00000.png", "decodable", ingest_scene, describe_scene(tiny_scene_copy), IngestConfig(), store)
+    _expect("rgb/2x/1_00000.png", "decodable", ingest_stage, describe_scene(tiny_scene_copy), IngestConfig(), store)

@@ -11,14 +11,14 @@ from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.geometry import camera, se3
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
 
 @pytest.fixture(scope="module")
 def ingested(tiny_scene, tmp_path_factory):
     store = ArtifactStore(StoreSpec(root=tmp_path_factory.mktemp("store")))
-    return ingest_scene(describe_scene(tiny_scene), IngestConfig(), store), store
+    return ingest_stage(describe_scene(tiny_scene), IngestConfig(), store), store
 
 
 def test_arrays_equal_the_files(ingested, tiny_scene):
@@ -76,6 +76,6 @@ def test_stored_depth_is_consistent_across_frames(ingested):
 
 
 def test_ingest_is_deterministic(tiny_scene, tmp_path):
-    a = ingest_scene(describe_scene(tiny_scene), IngestConfig(), ArtifactStore(StoreSpec(root=tmp_path / "a")))
-    b = ingest_scene(describe_scene(tiny_scene), IngestConfig(), ArtifactStore(StoreSpec(root=tmp_path / "b")))
+    a = ingest_stage(describe_scene(tiny_scene), IngestConfig(), ArtifactStore(StoreSpec(root=tmp_path / "a")))
+    b = ingest_stage(describe_scene(tiny_scene), IngestConfig(), ArtifactStore(StoreSpec(root=tmp_path / "b")))
     assert a.model_dump() == b.model_dump()

@@ -12,9 +12,9 @@ from pastel_core.artifacts.models import SceneKind
 from pastel_core.errors import SceneError
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.casual import CasualConfig
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.kubric import KubricConfig
 from pastel_core.scenes.source import describe_scene, detect_kind
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from pastel_core.synth import export
 
 VIDEOS = Path(__file__).resolve().parents[1] / "data" / "video"
@@ -34,7 +34,7 @@ def layouts(tiny_scene, tmp_path_factory):
 
 def _ingest(path, tmp_path, **cfg):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    scene = ingest_scene(describe_scene(path), IngestConfig(factor=1, require_depth=False, **cfg), store)
+    scene = ingest_stage(describe_scene(path), IngestConfig(factor=1, require_depth=False, **cfg), store)
     return scene, store
 
 
@@ -61,7 +61,7 @@ def test_kubric_views_and_factor(layouts, tmp_path):
     scene, _ = _ingest(layouts["kubric4d"], tmp_path, kubric=KubricConfig(eval_views=(0,), eval_time_step=1))
     assert set(scene.splits["val"].camera_ids) == {0}
     store = ArtifactStore(StoreSpec(root=tmp_path / "s2"))
-    half = ingest_scene(describe_scene(layouts["kubric4d"]), IngestConfig(factor=2, require_depth=False), store)
+    half = ingest_stage(describe_scene(layouts["kubric4d"]), IngestConfig(factor=2, require_depth=False), store)
     assert (half.splits["train"].width, half.splits["train"].height) == (32, 24)
 
 

@@ -6,9 +6,9 @@ import numpy as np
 import torch
 
 from pastel_core.geometry.se3 import camera_centers, check_rotation, look_at
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
 from pastel_core.scenes.perturb import noisy_depth, noisy_orientations
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
 
 def test_depth_noise_is_relative_and_keeps_invalid_pixels():
@@ -38,12 +38,12 @@ def test_pose_noise_turns_cameras_about_their_centres():
 
 def test_ingest_perturbs_only_the_training_estimates(tiny_ingested, tiny_scene):
     clean, store = tiny_ingested
-    noisy = ingest_scene(describe_scene(tiny_scene), IngestConfig(depth_noise_std=0.2, pose_noise_deg=20), store)
+    noisy = ingest_stage(describe_scene(tiny_scene), IngestConfig(depth_noise_std=0.2, pose_noise_deg=20), store)
     for split in ("val", "beyond"):
         assert noisy.splits[split] == clean.splits[split]  # evaluation cameras keep their true poses
     train, clean_train = noisy.splits["train"], clean.splits["train"]
     assert train.depth_m.sha256 != clean_train.depth_m.sha256
     assert train.cam_from_world.sha256 != clean_train.cam_from_world.sha256
     assert train.rgb == clean_train.rgb
-    again = ingest_scene(describe_scene(tiny_scene), IngestConfig(depth_noise_std=0.2, pose_noise_deg=20), store)
+    again = ingest_stage(describe_scene(tiny_scene), IngestConfig(depth_noise_std=0.2, pose_noise_deg=20), store)
     assert again == noisy  # seeded

@@ -1,8 +1,8 @@
 """The ingest task's body and its cache key, without a Prefect server."""
 
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
-from pastel_core.scenes.ingest import IngestConfig
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig
 from tasks.caching import StageCodeVersion, stage_cache_policy
 from tasks.ingest import ingest
 

@@ -4,8 +4,8 @@ import pytest
 
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.panorama.stage import PanoramaConfig
-from pastel_core.scenes.ingest import IngestConfig
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig
 from pastel_core.trajectory.config import TrajectoryConfig, TrajectoryMethod
 from tasks.ingest import ingest
 from tasks.panorama import panorama

@@ -6,8 +6,8 @@ import socket
 import pytest
 
 from pastel_core.fileio.store import StoreSpec
-from pastel_core.scenes.ingest import IngestConfig
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig
 
 
 @pytest.fixture

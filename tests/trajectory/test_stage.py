@@ -8,21 +8,21 @@ import torch
 
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.geometry.se3 import camera_centers
-from pastel_core.panorama.stage import PanoramaConfig, build_panorama_stage, load_hulls
-from pastel_core.scenes.ingest import IngestConfig, ingest_scene
+from pastel_core.panorama.stage import PanoramaConfig, load_hulls, panorama_stage
 from pastel_core.scenes.source import describe_scene
+from pastel_core.scenes.stage import IngestConfig, ingest_stage
 from pastel_core.synth.generate import generate_scene
 from pastel_core.trajectory.config import TrajectoryConfig
-from pastel_core.trajectory.stage import plan_trajectories_stage
+from pastel_core.trajectory.stage import trajectory_stage
 
 
 def test_stages_on_a_panning_video(tiny_scene, tmp_path):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    scene = ingest_scene(describe_scene(tiny_scene), IngestConfig(), store)
-    panorama = build_panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
+    scene = ingest_stage(describe_scene(tiny_scene), IngestConfig(), store)
+    panorama = panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
     num_frames = scene.splits["train"].num_frames
     assert panorama.stats.frames_spanning_half_width == 0
-    traj = plan_trajectories_stage(scene, panorama, TrajectoryConfig(), store)
+    traj = trajectory_stage(scene, panorama, TrajectoryConfig(), store)
     starts = [t.start_frame for t in traj.trajectories]
     directions = [t.direction_uv for t in traj.trajectories]
     left = min(range(len(directions)), key=lambda i: abs(directions[i][0] + 1) + abs(directions[i][1]))  # m = M/2
@@ -48,11 +48,11 @@ def room_scene(tmp_path_factory):
 
 def test_a_room_whose_back_wall_lies_within_r_still_gets_its_trajectories(room_scene, tmp_path):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    scene = ingest_scene(describe_scene(room_scene), IngestConfig(splits=("train",)), store)
-    panorama = build_panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
+    scene = ingest_stage(describe_scene(room_scene), IngestConfig(splits=("train",)), store)
+    panorama = panorama_stage(scene, PanoramaConfig(width_px=512, height_px=512), store)
     assert panorama.omega_relaxed.startswith("0 of 12 frames")
     assert panorama.omega_radius_m is None or panorama.omega_radius_m < panorama.search_radius_m
-    traj = plan_trajectories_stage(scene, panorama, TrajectoryConfig(compare_baselines=False), store)
+    traj = trajectory_stage(scene, panorama, TrajectoryConfig(compare_baselines=False), store)
     assert len(traj.trajectories) == 8
     hulls = load_hulls(panorama, store)
     assert sum(len(h) > 0 for h in hulls) == panorama.omega_frames >= 1

@@ -27,7 +27,7 @@ from pastel_core.fileio.splat_ply import write_splat_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_mp4
 from pastel_core.gaussians.background import PanoramaBackground
-from pastel_core.gaussians.checkpoint import load_scene, save_scene
+from pastel_core.gaussians.checkpoint import load_checkpoint, save_checkpoint
 from pastel_core.gaussians.model import GaussianScene, resolve_device
 
 
@@ -83,8 +83,8 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
     background = PanoramaBackground.from_panorama(panorama, store) if cfg.panorama_background else None
     train = scene.splits["train"]
     device = resolve_device(cfg.device)
-    models = {"fit": load_scene(fitted.checkpoint, store).to(device),
-              "refined": load_scene(refined.checkpoint, store).to(device)}
+    models = {"fit": load_checkpoint(fitted.checkpoint, store).to(device),
+              "refined": load_checkpoint(refined.checkpoint, store).to(device)}
     predictions: dict[str, dict[str, ArtifactRef]] = {}
     rendered, render_seconds = 0, 0.0
     for method, model in models.items():
@@ -114,6 +114,6 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
                   for t in cfg.export_frames if 0 <= t < final.num_frames}
     return RenderArtifact(predictions=predictions, trajectory_videos=tuple(videos),
                           splat_ply=splat_ply_at(final, canonical, store, f"3DGS PLY at canonical frame {canonical}"),
-                          motion=save_scene(final, store, "4D Gaussian scene (canonical + motion)"),
+                          motion=save_checkpoint(final, store, "4D Gaussian scene (canonical + motion)"),
                           frame_plys=frame_plys, render_fps=rendered / max(render_seconds, 1e-9),
                           seconds=time.perf_counter() - start)

@@ -37,7 +37,7 @@ class IngestConfig(BaseModel):
                                                              "size, optional intrinsics.")
 
 
-def load_scene(source: SceneSource, cfg: IngestConfig) -> LoadedScene:
+def open_scene(source: SceneSource, cfg: IngestConfig) -> LoadedScene:
     """Open a scene of any supported layout (files not yet read)."""
     if source.kind is SceneKind.DYCHECK:
         return load_dycheck(source, cfg.factor, cfg.splits)
@@ -48,7 +48,7 @@ def load_scene(source: SceneSource, cfg: IngestConfig) -> LoadedScene:
     return load_casual(source, cfg.casual)
 
 
-def ingest_scene(source: SceneSource, cfg: IngestConfig, store: ArtifactStore) -> SceneArtifact:
+def ingest_stage(source: SceneSource, cfg: IngestConfig, store: ArtifactStore) -> SceneArtifact:
     """Ingest a scene of any supported layout, with the configured simulated noise."""
-    scene = store_loaded_scene(load_scene(source, cfg), store, cfg.require_depth)
+    scene = store_loaded_scene(open_scene(source, cfg), store, cfg.require_depth)
     return perturb_training_estimates(scene, cfg.depth_noise_std, cfg.pose_noise_deg, cfg.noise_seed, store)

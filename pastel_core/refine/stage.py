@@ -10,16 +10,16 @@ frame):
 * ``M_refine = invisible | unreliable``.
 
 Training then continues on both: input frames with the fit's losses, and
-trajectory views with ``L_refine = L_rgb(M_refine * render, M_refine *
-refined)``, the refined prior video as the target, so the prior only ever
-supervises invisible or unreliable pixels. ``strategic=False`` is the
+trajectory views with ``L_refine = L_rgb(M_refine * render, M_refine * V')``,
+the prior's filled video V' (the paper's refined video) as the target, so
+the prior only ever supervises invisible or unreliable pixels. ``strategic=False`` is the
 ablation in which the prior supervises every pixel. Every ``prior_every``-th
 step is a trajectory view (the others are input frames).
 
 Seeding: where the warp is blind there are no Gaussians to supervise, so
 before training, static Gaussians are added at the invisible pixels of every
 ``seed_every``-th trajectory step (on a ``seed_stride`` grid), coloured by the
-refined prior video and placed at the far depth of the hole's border (a
+prior's filled video and placed at the far depth of the hole's border (a
 disocclusion's hidden surface lies behind the occluder); at most
 ``max_seed_gaussians``, a fixed-seed subset.
 """
@@ -40,15 +40,17 @@ from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.errors import StageError
 from pastel_core.expand.warp import SplatPoints
 from pastel_core.fileio.store import ArtifactStore
-from pastel_core.gaussians.checkpoint import load_scene, save_scene
-from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
+from pastel_core.fit.config import FitConfig
+from pastel_core.fit.loop import FitLog, LoopOptions, View, optimise, scene_extent
+from pastel_core.fit.views import TrainingViews, save_log, train_psnr
+from pastel_core.gaussians.checkpoint import load_checkpoint, save_checkpoint
 from pastel_core.gaussians.init import gaussians_from_points
 from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet, resolve_device
-from pastel_core.gaussians.stage import Progress, TrainingViews, save_log, train_psnr
+from pastel_core.stages import Progress
 
 
 class RefineConfig(BaseModel):
-    """Strategic supervision of the 4D Gaussians by the refined prior videos."""
+    """Strategic supervision of the 4D Gaussians by the prior's filled videos."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     steps: int = Field(300, ge=0, description="Refinement steps (input frames and trajectory views together).")
@@ -127,15 +129,18 @@ def add_static(model: GaussianScene, seeds: GaussianSet) -> None:
 
 
 def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: TrajectoryArtifact,
-                 expanded: ExpandArtifact, refined: PriorArtifact, fit_cfg: FitConfig, cfg: RefineConfig,
+                 expanded: ExpandArtifact, filled: PriorArtifact, cfg: RefineConfig, fit_cfg: FitConfig,
                  store: ArtifactStore, progress: Progress | None = None) -> GaussianSceneArtifact:
+    """The fitted scene trained on, under strategic supervision by the prior's filled videos; ``fit_cfg``:
+    the fit's settings, whose loop the refinement continues (its learning rates scaled by
+    ``cfg.lr_scale``)."""
     device = resolve_device(fit_cfg.device)
-    model = load_scene(fitted.checkpoint, store).to(device)
+    model = load_checkpoint(fitted.checkpoint, store).to(device)
     train = TrainingViews(scene, store, device)
     prior_views: list[tuple] = []  # (t, cam_from_world, K, target uint8, mask): Views are built per step
     seeds: list[SplatPoints] = []
     invisible_px = unreliable_px = union_px = total_px = 0
-    for record, warped, video in zip(plan.trajectories, expanded.trajectories, refined.trajectories, strict=True):
+    for record, warped, video in zip(plan.trajectories, expanded.trajectories, filled.trajectories, strict=True):
         width, height = record.width_px, record.height_px
         if (width, height) != (train.split.width, train.split.height):
             raise StageError(f"scene {scene.source.name}: trajectory {record.index} is {width}x{height} but the "
@@ -181,9 +186,10 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
     initial = train_psnr(model, train)
     lrs = {k: getattr(fit_cfg, k) * cfg.lr_scale for k in type(fit_cfg).model_fields if k.startswith("lr_")
            and k != "lr_position_final"}
-    optimise(model, views, num_train + len(prior_views), fit_cfg.model_copy(update=lrs), train.split.width,
-             train.split.height, cfg.steps,
-             scene_extent(model, train.cams), False, log, progress, sampler=sampler)
+    loop = LoopOptions(steps=cfg.steps, width=train.split.width, height=train.split.height,
+                       extent=scene_extent(model, train.cams))
+    optimise(model, views, fit_cfg.model_copy(update=lrs), loop, num_views=num_train + len(prior_views), log=log,
+             progress=progress, sampler=sampler)
     seconds = time.perf_counter() - start
     losses, figure = save_log(log, store, "refine")
     fit_stats = FitStats(
@@ -195,5 +201,5 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
                                invisible_fraction=invisible_px / max(total_px, 1),
                                unreliable_fraction=unreliable_px / max(total_px, 1),
                                supervised_fraction=union_px / max(total_px, 1))
-    return GaussianSceneArtifact(checkpoint=save_scene(model, store, "4D Gaussian scene (refined)"), losses=losses,
+    return GaussianSceneArtifact(checkpoint=save_checkpoint(model, store, "4D Gaussian scene (refined)"), losses=losses,
                                  figures={"loss_curve": figure}, stats=fit_stats, refine=refine_stats)

@@ -1,5 +1,5 @@
-"""Fitting the 4D Gaussian scene to the input frames (stage ``fit``), and the
-optimisation loop the refinement (stage ``refine``) continues.
+"""The optimisation loop of the 4D Gaussian scene: the fit to the input frames
+(stage ``fit``), which the refinement (stage ``refine``) continues.
 
 Per step, one training frame t (a fixed-seed permutation per epoch):
 
@@ -26,46 +26,12 @@ from dataclasses import dataclass, field
 
 import kornia
 import torch
-from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
+from pastel_core.fit.config import FitConfig
 from pastel_core.gaussians.densify import DensifyConfig, GradStats, densify_set
 from pastel_core.gaussians.model import GaussianScene
 from pastel_core.gaussians.rasterize import Rasterized, rasterize
-
-
-class FitConfig(BaseModel):
-    """Fit of the 4D Gaussians to the input frames."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-    steps: int = Field(600, ge=1, description="Optimisation steps (one training frame each).")
-    num_bases: int = Field(10, ge=1, description="Motion bases K (Shape of Motion: 10).")
-    max_dynamic_init: int = Field(4000, ge=0, description="Dynamic Gaussians at initialisation (subsampled).")
-    max_gaussians: int = Field(40000, ge=1, description="Budget of Gaussians for densification.")
-    init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity.")
-    lr_means: float = Field(2e-3, gt=0, description="Position learning rate x scene extent.")
-    lr_quats: float = Field(5e-3, gt=0, description="Quaternion learning rate.")
-    lr_scales: float = Field(1e-2, gt=0, description="Log-scale learning rate.")
-    lr_opacity: float = Field(5e-2, gt=0, description="Opacity-logit learning rate.")
-    lr_colors: float = Field(2e-2, gt=0, description="Colour-logit learning rate.")
-    lr_motion_logits: float = Field(1e-2, gt=0, description="Motion-coefficient learning rate.")
-    lr_bases: float = Field(2e-3, gt=0, description="Motion-basis learning rate (translations x extent).")
-    lr_position_final: float = Field(0.1, gt=0, le=1, description="Positions' learning rate at the last step, as a "
-                                                                   "fraction of the first (exponential decay, 3DGS).")
-    ssim_weight: float = Field(0.2, ge=0, le=1, description="Weight of (1 - SSIM) in the colour loss.")
-    depth_weight: float = Field(0.5, ge=0, description="Weight of the depth term.")
-    mask_weight: float = Field(0.5, ge=0, description="Weight of the dynamic-mask term.")
-    motion_weight: float = Field(0.1, ge=0, description="Weight of the motion-basis acceleration term.")
-    densify_every: int = Field(100, ge=1, description="Steps between densifications.")
-    densify_from: int = Field(100, ge=0, description="First step that densifies.")
-    densify_until: int = Field(450, ge=0, description="No densification from this step on.")
-    grad_threshold: float = Field(2e-4, gt=0, description="Screen-space gradient that triggers clone/split.")
-    dense_fraction: float = Field(0.01, gt=0, description="Clone below, split above this fraction of the extent.")
-    min_opacity: float = Field(0.005, gt=0, lt=1, description="Prune below this opacity.")
-    background: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Background colour.")
-    seed: int = Field(0, description="Seed of frame order, initialisation and densification.")
-    backend: str = Field("auto", description="Rasterizer backend: auto | torch | gsplat.")
-    device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
 
 
 @dataclass(frozen=True)
@@ -182,12 +148,25 @@ def deterministic(device: torch.device) -> Iterator[None]:
         torch.use_deterministic_algorithms(before)
 
 
-def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int, cfg: FitConfig, width: int,
-             height: int, steps: int, extent: float, densify: bool, log: FitLog,
-             progress: Callable[[int, int, dict], None] | None = None, start_step: int = 0,
+@dataclass(frozen=True)
+class LoopOptions:
+    """What one run of the loop covers: its steps, the image size and the scene's scale."""
+
+    steps: int
+    width: int
+    height: int
+    extent: float  # scene_extent(): scales the position learning rates and the densification thresholds
+    densify: bool = False  # adaptive density control within [cfg.densify_from, cfg.densify_until)
+    start_step: int = 0  # the first step's number (the learning-rate decay starts there)
+
+
+def optimise(scene: GaussianScene, views: Callable[[int], View], cfg: FitConfig, options: LoopOptions, *,
+             num_views: int, log: FitLog, progress: Callable[[int, int, dict], None] | None = None,
              sampler: Sampler | None = None) -> GaussianScene:
-    """``steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i), in the order of
-    ``sampler(step)`` (default: one random permutation per epoch)."""
+    """``options.steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i), in the order
+    of ``sampler(step)`` (default: one random permutation per epoch)."""
+    steps, width, height, extent, start_step = (options.steps, options.width, options.height, options.extent,
+                                                options.start_step)
     with deterministic(scene.static.means.device):
         torch.manual_seed(cfg.seed)
         gen = torch.Generator().manual_seed(cfg.seed)
@@ -209,7 +188,7 @@ def optimise(scene: GaussianScene, views: Callable[[int], View], num_views: int,
             loss.backward()
             optimizer.step()
             log.record(step, {"total": float(loss.detach()), **terms})
-            if densify and out.means2d.grad is not None:
+            if options.densify and out.means2d.grad is not None:
                 stats.add(out.means2d.grad[0].detach(), out.radii[0].detach().gt(0).all(-1), width, height)
                 if cfg.densify_from <= step < cfg.densify_until and (step + 1) % cfg.densify_every == 0:
                     n_static = len(scene.static)

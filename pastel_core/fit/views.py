@@ -1,26 +1,18 @@
-"""Stage 6a, ``fit``: the 4D Gaussian scene initialised from the training
-frames (``init.py``) and fitted to them (``fit.py``)."""
+"""The input frames as supervision views, and what the fit and the
+refinement report of them (training PSNR, loss curves)."""
 
 import json
-import time
-from collections.abc import Callable
 
 import numpy as np
 import torch
 
-from pastel_core.artifacts.gaussians import FitStats, GaussianSceneArtifact
 from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact
 from pastel_core.evaluate.metrics import psnr
-from pastel_core.expand.stage import ExpandConfig, load_frames, static_cloud
 from pastel_core.fileio.images import encode_png
 from pastel_core.fileio.store import ArtifactStore
-from pastel_core.gaussians.checkpoint import save_scene
-from pastel_core.gaussians.fit import FitConfig, FitLog, View, optimise, scene_extent
-from pastel_core.gaussians.init import init_scene
-from pastel_core.gaussians.model import GaussianScene, resolve_device
+from pastel_core.fit.loop import FitLog, View
+from pastel_core.gaussians.model import GaussianScene
 from pastel_core.viz.loss_curve import loss_curve_figure
-
-Progress = Callable[[int, int, dict], None]
 
 
 class TrainingViews:
@@ -63,27 +55,3 @@ def save_log(log: FitLog, store: ArtifactStore, title: str) -> tuple[ArtifactRef
     figure = store.put_bytes(encode_png(loss_curve_figure(log.steps, log.losses, title)), MediaType.PNG,
                              f"{title} loss curves figure")
     return losses, figure
-
-
-def fit_stage(scene: SceneArtifact, cfg: FitConfig, expand: ExpandConfig, store: ArtifactStore,
-              progress: Progress | None = None) -> GaussianSceneArtifact:
-    frames = load_frames(scene, store)
-    static, _ = static_cloud(frames, expand)
-    device = resolve_device(cfg.device)
-    model = init_scene(frames, static, cfg.num_bases, cfg.max_dynamic_init, cfg.init_opacity, cfg.seed).to(device)
-    views = TrainingViews(scene, store, device)
-    initial = train_psnr(model, views)
-    log = FitLog()
-    start = time.perf_counter()
-    optimise(model, views, len(views), cfg, views.split.width, views.split.height, cfg.steps,
-             scene_extent(model, views.cams), True, log, progress)
-    seconds = time.perf_counter() - start
-    losses, figure = save_log(log, store, "fit")
-    stats = FitStats(steps=cfg.steps, seconds=seconds, steps_per_second=cfg.steps / max(seconds, 1e-9),
-                     num_static=len(model.static), num_dynamic=len(model.dynamic), num_bases=model.bases.num_bases,
-                     canonical_t=model.bases.canonical_t, initial_train_psnr=initial,
-                     final_train_psnr=train_psnr(model, views),
-                     final_losses={k: float(np.mean(v[-20:])) for k, v in log.losses.items()},
-                     densify_events=tuple(log.events))
-    return GaussianSceneArtifact(checkpoint=save_scene(model, store, "4D Gaussian scene (fit)"), losses=losses,
-                                 figures={"loss_curve": figure}, stats=stats)

@@ -48,14 +48,14 @@ class StageInfo:
 
 # What every stage that loads or renders the 4D Gaussian scene runs.
 _GAUSSIANS = ("gaussians/__init__.py", "gaussians/model.py", "gaussians/motion.py", "gaussians/checkpoint.py",
-              "gaussians/rasterize", "fileio", "geometry", "artifacts", "stages.py", "errors.py")
+              "gaussians/rasterize", "parallel.py", "fileio", "geometry", "artifacts", "stages.py", "errors.py")
 _BASE = ("fileio", "geometry", "artifacts", "stages.py", "errors.py")
 
 STAGES: dict[str, StageInfo] = {info.name: info for info in (
     StageInfo("ingest", "scenes", ("scenes",) + _BASE, 1),
     StageInfo("estimate", "estimate", ("estimate",) + _BASE, 1),
-    StageInfo("panorama", "panorama", ("panorama",) + _BASE, 1),
-    StageInfo("trajectory", "trajectory", ("trajectory", "panorama", "viz") + _BASE, 1),
+    StageInfo("panorama", "panorama", ("panorama", "parallel.py") + _BASE, 1),
+    StageInfo("trajectory", "trajectory", ("trajectory", "panorama", "parallel.py", "viz") + _BASE, 1),
     StageInfo("expand", "expand", ("expand",) + _BASE, 1),
     StageInfo("prior", "prior", ("prior", "expand") + _BASE, 1),
     StageInfo("fit", "fit", _GAUSSIANS + ("fit", "gaussians/init.py", "gaussians/densify.py", "expand",

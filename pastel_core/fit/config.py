@@ -34,5 +34,6 @@ class FitConfig(BaseModel):
     min_opacity: float = Field(0.005, gt=0, lt=1, description="Prune below this opacity.")
     background: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Background colour.")
     seed: int = Field(0, description="Seed of frame order, initialisation and densification.")
-    backend: str = Field("auto", description="Rasterizer backend: auto | torch | gsplat.")
+    backend: str = Field("auto", description="Rasterizer backend: auto (gsplat on CUDA, fused on CPU) | fused | "
+                                             "torch | gsplat.")
     device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")

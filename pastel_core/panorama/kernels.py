@@ -22,17 +22,13 @@ the kernels (Numba compiles plain functions only).
 """
 
 import math
-import os
 from typing import no_type_check
 
 import numba
 import numpy as np
 from numba import njit, prange
 
-if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
-    # OpenMP first: thread-safe (Prefect runs tasks in threads, unlike the workqueue layer), and it
-    # skips the TBB attempt, which warns when the installed TBB is older than numba needs.
-    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+import pastel_core.parallel  # noqa: F401  (the threading layer, before any kernel compiles)
 
 F32 = np.float32
 MAX_BLOCKS = 4  # per-block buffers cost 16 bytes per panorama pixel (64 MiB at 2048^2)

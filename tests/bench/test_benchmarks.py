@@ -50,6 +50,7 @@ def test_bench_raster_on_a_small_case():
     out = bench_raster(cases=[(32, 24, 200)], repeats=1, peak_memory=False)
     (row,) = out["rows"]
     assert row["torch_seconds"] > 0 and row["evals"] > 0 and row["speedup_vs_dense"] > 0
+    assert row["fused_seconds"] == row["fused_forward_seconds"] + row["fused_backward_seconds"] > 0
     assert 0 < row["fraction_of_flop_bound"] < 1 and out["machine"]["sgemm_flop_per_second"] > 1e9
     assert out["targets_met"] == {}  # targets are judged on their own cases only
 

@@ -1,7 +1,10 @@
-"""The tiled compositor (torch backend) against the dense reference: images,
-depth, alpha and gradients, on random scenes with opaque layers (stops and
-the 0.999 clamp), several cameras, image sizes that are not multiples of the
-tile, and small chunks; float64 ``gradcheck`` of its analytic backward."""
+"""The tiled compositors (torch ops, and the fused Numba kernels) against the
+dense reference: images, depth, alpha and gradients, on random scenes with
+opaque layers (stops and the 0.999 clamp), several cameras, image sizes that
+are not multiples of the tile, and small chunks; float64 ``gradcheck`` of
+their analytic backwards."""
+
+import functools
 
 import pytest
 import torch
@@ -48,6 +51,10 @@ def _intrinsics(width, height, dtype=F64):
     return intrinsics_matrix(30.0 * width / 29, 30.0 * width / 29, (width - 1) / 2, (height - 1) / 2).to(dtype)
 
 
+FUSED = functools.partial(composite_tiles, fused_kernels=True)
+COMPOSITORS = pytest.mark.parametrize("compositor", [composite_tiles, FUSED], ids=["torch-ops", "fused"])
+
+
 def _render(params, compositor, width=29, height=21, cams=None, **kw):
     means, quats, log_scales, logits, colours = params
     cams = _cameras(means.dtype) if cams is None else cams
@@ -57,23 +64,25 @@ def _render(params, compositor, width=29, height=21, cams=None, **kw):
     return compositor(proj, opac, colours, width, height, BG.to(means.dtype), **kw)
 
 
-@pytest.mark.parametrize(("tile", "chunk", "budget"), [(8, 64, 1 << 19), (16, 5, 1 << 12), (4, 1, 64), (8, 3, 1)])
-def test_tiles_equal_the_dense_reference(tile, chunk, budget):
+@pytest.mark.parametrize(("tile", "chunk", "budget", "fused"),
+                         [(8, 64, 1 << 19, False), (16, 5, 1 << 12, False), (4, 1, 64, False), (8, 3, 1, False),
+                          (8, 64, 1 << 19, True), (16, 64, 1 << 19, True), (4, 64, 1 << 19, True)])
+def test_tiles_equal_the_dense_reference(tile, chunk, budget, fused):
     params = _scene()
     dense = _render(params, composite_dense)
-    tiled = _render(params, composite_tiles, tile=tile, chunk=chunk, budget=budget)
+    tiled = _render(params, composite_tiles, tile=tile, chunk=chunk, budget=budget, fused_kernels=fused)
     assert _stopped_pixels(dense) > 20  # opaque enough for stops
     assert float(torch.sigmoid(params[3]).max()) > ALPHA_MAX  # and for the clamp
     for a, b in ((dense.rgb, tiled.rgb), (dense.depth, tiled.depth), (dense.alpha, tiled.alpha)):
         torch.testing.assert_close(b, a, rtol=1e-10, atol=1e-10)
 
 
-@pytest.mark.parametrize("chunk", [7, 64])
-def test_analytic_gradients_equal_autograd_through_the_dense_reference(chunk):
+@pytest.mark.parametrize(("chunk", "fused"), [(7, False), (64, False), (64, True)])
+def test_analytic_gradients_equal_autograd_through_the_dense_reference(chunk, fused):
     params = [p.requires_grad_() for p in _scene(n=60, seed=1)]
     cams = _cameras().requires_grad_()
     grads = []
-    for compositor, kw in ((composite_dense, {}), (composite_tiles, {"chunk": chunk})):
+    for compositor, kw in ((composite_dense, {}), (composite_tiles, {"chunk": chunk, "fused_kernels": fused})):
         for p in [*params, cams]:
             p.grad = None
         out = _render(params, compositor, cams=cams, **kw)
@@ -85,18 +94,42 @@ def test_analytic_gradients_equal_autograd_through_the_dense_reference(chunk):
         torch.testing.assert_close(b, a, rtol=1e-8, atol=1e-10)
 
 
-def test_gradcheck_of_the_analytic_backward_in_float64():
+@pytest.mark.parametrize("fused", [False, True], ids=["torch-ops", "fused"])
+def test_gradcheck_of_the_analytic_backward_in_float64(fused):
     # Small enough for finite differences; opaque layers make stops happen.
     params = [p.requires_grad_() for p in _scene(n=10, seed=3, opacity_scale=2.0, wall=6, wall_scale=0.8)]
     cams = _cameras()[:1].clone().requires_grad_()
 
     def render(means, quats, log_scales, logits, colours, cams):
-        out = _render((means, quats, log_scales, logits, colours), composite_tiles, 10, 7, cams=cams, chunk=4)
+        out = _render((means, quats, log_scales, logits, colours), composite_tiles, 10, 7, cams=cams, chunk=4,
+                      fused_kernels=fused)
         return out.rgb, out.depth, out.alpha
 
     rgb, depth, alpha = render(*params, cams)
     assert int((1.0 - alpha.detach() < 2e-4).sum()) >= 3 and float(alpha.detach().min()) < 0.9
     assert torch.autograd.gradcheck(render, [*params, cams], eps=1e-6, atol=1e-5, rtol=1e-4)
+
+
+def test_fused_float32_agrees_with_the_dense_reference_to_1e_5():
+    """Images and every gradient, camera included, within 1e-5 of the float32 dense reference's scale (its
+    largest magnitude), which is how far the float32 dense reference itself is from float64."""
+    params = _scene(n=120, seed=7)
+    cams = _cameras(torch.float32)
+    results = []
+    for backend in ("dense", "fused", "torch"):
+        leaves = [p.float().requires_grad_() for p in params]
+        cam = cams.clone().requires_grad_()
+        means, quats, log_scales, logits, colours = leaves
+        out = rasterize(means, quats, log_scales.exp(), torch.sigmoid(logits), colours, cam,
+                        _intrinsics(40, 30, torch.float32).expand(2, 3, 3), 40, 30, backend=backend)
+        (out.rgb.square().sum() + 0.1 * out.depth.sum() + out.alpha.sum()).backward()
+        results.append([out.rgb, out.depth, out.alpha] + [x.grad for x in [*leaves, cam]])
+    dense, fused, ops = results
+    for a, b, c in zip(dense, fused, ops, strict=True):
+        scale = float(a.detach().abs().max())
+        assert scale > 0
+        assert float((b - a).detach().abs().max()) <= 1e-5 * scale
+        assert float((c - a).detach().abs().max()) <= 1e-5 * scale  # the torch-ops compositor as well
 
 
 def test_float32_agrees_with_float64_and_per_camera_colours():
@@ -107,10 +140,12 @@ def test_float32_agrees_with_float64_and_per_camera_colours():
     def run(dtype):
         means, quats, log_scales, logits, _ = (p.to(dtype) for p in params)
         K = _intrinsics(40, 30, dtype).expand(2, 3, 3)
-        return rasterize(means, quats, log_scales.exp(), torch.sigmoid(logits), colours.to(dtype), cams.to(dtype),
-                         K, 40, 30, background=BG.to(dtype), backend="torch")
+        return [rasterize(means, quats, log_scales.exp(), torch.sigmoid(logits), colours.to(dtype), cams.to(dtype),
+                          K, 40, 30, background=BG.to(dtype), backend=backend) for backend in ("torch", "fused")]
 
-    hi, lo = run(F64), run(torch.float32)
+    (hi, hi_fused), (lo, lo_fused) = run(F64), run(torch.float32)
+    torch.testing.assert_close(hi_fused.rgb, hi.rgb, atol=1e-10, rtol=1e-10)
+    torch.testing.assert_close(lo_fused.rgb.double(), hi.rgb, atol=2e-5, rtol=0)
     torch.testing.assert_close(lo.rgb.double(), hi.rgb, atol=2e-5, rtol=0)
     torch.testing.assert_close(lo.alpha.double(), hi.alpha, atol=2e-5, rtol=0)
     dense = _render((*params[:4], colours), composite_dense, 40, 30, cams=cams)
@@ -138,3 +173,41 @@ def test_extra_colour_channels_composite_like_rgb():
     torch.testing.assert_close(four.rgb[..., :3], rgb.rgb, atol=1e-12, rtol=0)
     torch.testing.assert_close(four.rgb[..., 3:], only_flag.rgb, atol=1e-12, rtol=0)
     torch.testing.assert_close(four.depth, rgb.depth, atol=1e-12, rtol=0)
+
+
+def test_gradcheck_through_rasterize_with_the_fused_backend():
+    """The whole ``rasterize()`` (projection, binning, fused compositor, background) in float64, camera
+    included, against finite differences."""
+    params = [p.requires_grad_() for p in _scene(n=10, seed=3, opacity_scale=2.0, wall=6, wall_scale=0.8)]
+    cams = _cameras()[:1].clone().requires_grad_()
+    K = _intrinsics(10, 7)[None]
+
+    def render(means, quats, log_scales, logits, colours, cams):
+        out = rasterize(means, quats, log_scales.exp(), torch.sigmoid(logits), colours, cams, K, 10, 7,
+                        background=BG, backend="fused")
+        assert out.backend == "fused"
+        return out.rgb, out.depth, out.alpha
+
+    assert int((1.0 - render(*params, cams)[2].detach() < 2e-4).sum()) >= 3
+    assert torch.autograd.gradcheck(render, [*params, cams], eps=1e-6, atol=1e-5, rtol=1e-4)
+
+
+def test_the_float32_exponential_of_the_kernels():
+    """``exp_lanes`` (a polynomial in float32, so that it vectorises) against libm over the range the
+    compositor evaluates, log(1/255) - 1 .. 0 (about one ulp), and libm's own in float64."""
+    import numba
+    import numpy as np
+
+    from pastel_core.gaussians.rasterize.fused import LOG_ALPHA_MIN, exp_lanes
+
+    @numba.njit
+    def apply(x):
+        out = np.empty_like(x)
+        for i in range(len(x)):
+            out[i] = exp_lanes(x[i])
+        return out
+
+    x = np.linspace(LOG_ALPHA_MIN - 1, 0.0, 100001)
+    exact = np.exp(x.astype(np.float32).astype(np.float64))
+    assert np.max(np.abs(apply(x.astype(np.float32)) / exact - 1)) < 1.5e-7  # float32's ulp: 6e-8 to 1.2e-7
+    assert np.max(np.abs(apply(x) / np.exp(x) - 1)) < 1e-15

@@ -1,6 +1,7 @@
-"""The projection and both CPU backends (the dense reference and the tiled
-torch backend) on analytic cases: the reference every fast backend is tested
-against must itself be right, and the fast one must be right on its own."""
+"""The projection and the CPU backends (the dense reference, the tiled torch
+backend and the fused one) on analytic cases: the reference every fast
+backend is tested against must itself be right, and the fast ones must be
+right on their own."""
 
 import math
 
@@ -18,7 +19,7 @@ W, H, F = 33, 25, 40.0
 K = intrinsics_matrix(F, F, (W - 1) / 2, (H - 1) / 2).to(F64)[None]
 EYE = torch.eye(4, dtype=F64)[None]
 IDENTITY_Q = torch.tensor([[1.0, 0.0, 0.0, 0.0]], dtype=F64)
-BACKENDS = pytest.mark.parametrize("backend", ["dense", "torch"])
+BACKENDS = pytest.mark.parametrize("backend", ["dense", "torch", "fused"])
 
 
 def _render(means, scale, opac, colours, backend, width=W, height=H, background=None):

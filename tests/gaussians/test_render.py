@@ -32,7 +32,9 @@ def _scene(n=300, seed=0, device="cpu", sh_degree=None):
 
 
 def test_backend_selection():
-    assert select_backend("auto", torch.device("cpu")) == "torch"
+    assert select_backend("auto", torch.device("cpu")) == "fused"
+    with pytest.raises(BackendError, match="CPU tensors"):
+        select_backend("fused", torch.device("cuda"))
     with pytest.raises(BackendError, match="unknown rasterizer backend"):
         select_backend("opengl", torch.device("cpu"))
     if not gsplat_available():

@@ -36,6 +36,7 @@ import math
 import torch
 from torch import Tensor
 
+from pastel_core.gaussians.rasterize.fused_autograd import composite_fused
 from pastel_core.gaussians.rasterize.project import ALPHA_MIN, Projected
 from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, T_STOP, Rendered
 from pastel_core.gaussians.rasterize.tiles import Block, bin_tiles, plan_blocks, tile_pixels, untile
@@ -180,17 +181,26 @@ def _with_ones(feat_pairs: Tensor) -> Tensor:
 
 def composite_tiles(proj: Projected, opacities: Tensor, colors: Tensor, width: int, height: int,
                     background: Tensor | None = None, tile: int = 8, chunk: int = 64,
-                    budget: int = 1 << 19) -> Rendered:
-    """Colour, expected depth and alpha per camera; ``colors`` is [N, D] or per camera [C, N, D]."""
+                    budget: int = 1 << 19, fused_kernels: bool = False) -> Rendered:
+    """Colour, expected depth and alpha per camera; ``colors`` is [N, D] or per camera [C, N, D].
+
+    ``fused_kernels``: bin and composite with the Numba kernels of ``fused.py`` (CPU tensors only), else with
+    torch ops in blocks of ``budget`` elements and chunks of ``chunk`` Gaussians."""
+    if fused_kernels:
+        return _rendered(composite_fused(proj, opacities, colors, width, height, tile), colors.shape[-1], background)
     bins = bin_tiles(proj, width, height, tile)
     g, cam = bins.gaussian, bins.camera
-    blocks = plan_blocks(bins, width, height, opacities.detach()[g] >= ALPHA_CLAMPED, budget, chunk)
     centres = bins.origin.to(proj.means2d.dtype) + (tile - 1) / 2
     q = log_alpha_coefficients(proj.means2d[cam, g], proj.conics[cam, g], opacities[g], centres)
     rgb = colors[cam, g] if colors.dim() == 3 else colors[g]
     feat = torch.cat([rgb, proj.depths[cam, g, None]], -1)
+    blocks = plan_blocks(bins, width, height, opacities.detach()[g] >= ALPHA_CLAMPED, budget, chunk)
     image = untile(_Composite.apply(q, feat, blocks, bins.num_tiles, tile, chunk), bins, height, width)
-    d = rgb.shape[-1]
+    return _rendered(image, rgb.shape[-1], background)
+
+
+def _rendered(image: Tensor, d: int, background: Tensor | None) -> Rendered:
+    """Colour, depth and alpha from the composited [C, H, W, D + 2] sums (colour, w z, alpha)."""
     colour, alpha = image[..., :d], image[..., d + 1]
     if background is not None:
         colour = colour + (1.0 - alpha)[..., None] * background

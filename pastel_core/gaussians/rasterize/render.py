@@ -2,14 +2,17 @@
 
 Backends (``backend=``):
 
-* ``"torch"``: pure PyTorch, CPU or CUDA: the gsplat-1.5.3 projection
-  (``project``) and the tiled compositor with its analytic backward
-  (``composite``).
+* ``"fused"``: CPU: the gsplat-1.5.3 projection (``project``) and binning in
+  PyTorch, then the fused Numba compositor (``fused``), forward and backward.
+* ``"torch"``: pure PyTorch, CPU or CUDA: the same projection, and the tiled
+  compositor of torch ops with its analytic backward (``composite``); the
+  reference the fused one is measured against, and the CUDA path without
+  gsplat.
 * ``"gsplat"``: gsplat 1.5.3 on CUDA (``gsplat_backend``).
 * ``"dense"``: the dense reference (``reference``): every pixel against every
   Gaussian, autograd; tiny scenes only (tests).
 * ``"auto"`` (default): gsplat when the tensors are on CUDA and gsplat
-  imports, otherwise torch.
+  imports, torch on CUDA without it, fused on CPU.
 
 Inputs follow gsplat's conventions where pastel's do not decide otherwise:
 post-activation scales and opacities, quaternions (w, x, y, z), colours
@@ -34,7 +37,7 @@ from pastel_core.gaussians.rasterize.reference import composite_dense
 from pastel_core.gaussians.rasterize.sh import sh_to_rgb
 from pastel_core.geometry.se3 import camera_centers
 
-BACKENDS = ("auto", "torch", "gsplat", "dense")
+BACKENDS = ("auto", "fused", "torch", "gsplat", "dense")
 
 
 @dataclass(frozen=True)
@@ -53,10 +56,14 @@ def select_backend(backend: str, device: torch.device) -> str:
     if backend not in BACKENDS:
         raise BackendError(f"unknown rasterizer backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     if backend == "auto":
-        return "gsplat" if device.type == "cuda" and gsplat_available() else "torch"
+        if device.type == "cuda":
+            return "gsplat" if gsplat_available() else "torch"
+        return "fused" if device.type == "cpu" else "torch"
     if backend == "gsplat" and not gsplat_available():
         raise BackendError("rasterizer backend 'gsplat' needs a CUDA device and gsplat==1.5.3 "
                            "(pip install -e '.[gpu]'); use 'torch' or 'auto'")
+    if backend == "fused" and device.type != "cpu":
+        raise BackendError(f"rasterizer backend 'fused' runs on CPU tensors, got {device}; use 'torch' or 'auto'")
     return backend
 
 
@@ -102,6 +109,7 @@ def rasterize(
     if chosen == "dense":
         out = composite_dense(proj, opacities, colors, width, height, None)
     else:
-        out = composite_tiles(proj, opacities, colors, width, height, None, tile=tile, chunk=chunk)
+        out = composite_tiles(proj, opacities, colors, width, height, None, tile=tile, chunk=chunk,
+                              fused_kernels=chosen == "fused")
     rgb = out.rgb if bg is None else out.rgb + (1.0 - out.alpha)[..., None] * bg
     return Rasterized(rgb, out.depth, out.alpha, proj.means2d, proj.radii, chosen)

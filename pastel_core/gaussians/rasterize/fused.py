@@ -1,0 +1,293 @@
+"""The fused CPU compositor (Numba): forward and backward of every tile in one
+kernel each, parallel over tiles, the default of the ``torch`` backend on CPU
+(``compositor="fused"``; ``"tiles"`` is the op-by-op torch compositor of
+``composite.py``, kept as the reference and for CUDA tensors).
+
+Why not torch ops: the op-by-op compositor makes about twenty passes over
+every evaluated (pixel, Gaussian) pair and stored 4 bytes per pair for the
+backward; here each pair is evaluated in registers, once forward and once
+backward, and nothing per pair is stored: per pixel, the forward keeps its
+final transmittance and the index after the last Gaussian it composited, and
+the backward walks the list back to front from there, as the 3DGS paper's
+CUDA rasterizer does (``T_before = T_after / (1 - alpha)``, with
+``1 - alpha >= 0.001``).
+
+The rules are the tiled compositor's (gsplat 1.5.3): ``alpha = min(0.999,
+exp(E))`` with ``E = Q . (1, u, v, u^2, u v, v^2)`` the pair's log-alpha
+quadratic in pixel coordinates relative to the tile centre, skipped below
+1/255; a pixel stops before the first Gaussian that would take its
+transmittance to <= 1e-4; no gradient through a clamped alpha.
+
+Vectorisation: the loops run over a tile's pixels for one Gaussian at a
+time (64 lanes for 8x8 tiles), branch-free, so that LLVM turns them into SIMD
+code; ``exp`` is ``exp_lanes`` below in float32 (a polynomial that
+vectorises, where libm's scalar ``expf`` would not) and libm's in float64 (the
+tests compare float64 runs with the dense reference to 1e-10). Transmittance,
+suffix sums and accumulators stay in the input's precision.
+"""
+
+import math
+from typing import no_type_check
+
+import numba
+import numpy as np
+from numba import njit, prange
+from numba.extending import overload
+
+import pastel_core.parallel  # noqa: F401  (the threading layer, before any kernel compiles)
+from pastel_core.gaussians.rasterize.project import ALPHA_MIN
+from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, T_STOP
+
+LOG_ALPHA_MIN = math.log(ALPHA_MIN)
+LOG_ALPHA_MAX = math.log(ALPHA_MAX)
+# Reassociation lets LLVM vectorise the per-Gaussian sums over a tile's pixels; no approximate
+# reciprocals, and NaN and infinity keep their meaning.
+_FAST = {"reassoc", "contract", "nsz"}
+_ALIVE_CHECK = 16  # Gaussians between checks whether a tile's pixels have all stopped
+
+
+def constants(dtype: np.dtype) -> np.ndarray:
+    """The compositor's constants in the kernels' dtype (a float64 literal would promote float32 lanes):
+    log(1/255) - 1 (the floor of the exponent), log(1/255), log(0.999), 0.999, the stop 1e-4, 0, 1 and 1/2."""
+    return np.array([LOG_ALPHA_MIN - 1, LOG_ALPHA_MIN, LOG_ALPHA_MAX, ALPHA_MAX, T_STOP, 0.0, 1.0, 0.5], dtype)
+
+
+@no_type_check
+def exp_lanes(x):  # pragma: no cover - replaced by the overload inside kernels
+    """``exp(x)`` for ``x`` in [log(1/255) - 1, 0] (what the compositor evaluates), vectorisable."""
+    return math.exp(x)
+
+
+@overload(exp_lanes, inline="always")
+@no_type_check
+def _exp_lanes(x):
+    if isinstance(x, numba.types.Float) and x.bitwidth == 32:
+        @no_type_check
+        def exp32(x):
+            # Cody-Waite: x = n ln2 + r with n = round(x / ln2) in [-10, 0] and |r| <= ln2 / 2, ln2 split in
+            # two so that r is exact; exp(r) by its degree-7 Taylor polynomial (5e-9 relative there); 2^n by
+            # four selects (no integer bit tricks, which would stop vectorisation). About 1 ulp.
+            n = np.float32(math.floor(x * np.float32(1.4426950408889634) + np.float32(0.5)))
+            r = (x - n * np.float32(0.693145751953125)) - n * np.float32(1.428606765330187e-06)
+            p = np.float32(1.0 / 5040.0)
+            p = p * r + np.float32(1.0 / 720.0)
+            p = p * r + np.float32(1.0 / 120.0)
+            p = p * r + np.float32(1.0 / 24.0)
+            p = p * r + np.float32(1.0 / 6.0)
+            p = p * r + np.float32(0.5)
+            p = p * r + np.float32(1.0)
+            p = p * r + np.float32(1.0)
+            m = -n
+            p = p * np.float32(1.0 / 256.0) if m >= np.float32(8.0) else p
+            m = m - np.float32(8.0) if m >= np.float32(8.0) else m
+            p = p * np.float32(1.0 / 16.0) if m >= np.float32(4.0) else p
+            m = m - np.float32(4.0) if m >= np.float32(4.0) else m
+            p = p * np.float32(0.25) if m >= np.float32(2.0) else p
+            m = m - np.float32(2.0) if m >= np.float32(2.0) else m
+            return p * np.float32(0.5) if m >= np.float32(1.0) else p
+        return exp32
+    return no_type_check(lambda x: math.exp(x))
+
+
+@njit(inline="always", nogil=True)
+@no_type_check
+def _alpha(log_a, consts):
+    """min(0.999, exp(log_a)), 0 below 1/255."""
+    floor, lo, amax, zero = consts[0], consts[1], consts[3], consts[5]
+    a = min(exp_lanes(max(min(log_a, zero), floor)), amax)
+    return a if log_a >= lo else zero
+
+
+@njit(nogil=True, cache=True)
+@no_type_check
+def bin_pairs(order, means2d, radii, tile, tiles_x, tiles_y, width, height):
+    """(start [tiles + 1], gaussian [pairs]): each tile's Gaussians front to back, tiles of camera ``c`` from
+    ``c tiles_x tiles_y``. ``order[c]``: camera c's visible Gaussians front to back, -1 after the last one.
+    A Gaussian covers the tiles of the pixels ``ceil(mean - r) .. floor(mean + r)`` (clamped to the image)."""
+    num_cams, num_order = order.shape
+    per_image = tiles_x * tiles_y
+    counts = np.zeros(num_cams * per_image + 1, np.int64)
+    for pass_ in range(2):
+        if pass_ == 1:
+            start = np.zeros(num_cams * per_image + 1, np.int64)
+            for t in range(num_cams * per_image):
+                start[t + 1] = start[t] + counts[t]
+            fill = start[:-1].copy()
+            gaussian = np.empty(start[-1], np.int64)
+        for c in range(num_cams):
+            for j in range(num_order):
+                g = order[c, j]
+                if g < 0:
+                    break
+                x0 = max(math.ceil(means2d[c, g, 0] - radii[c, g, 0]), 0.0)
+                y0 = max(math.ceil(means2d[c, g, 1] - radii[c, g, 1]), 0.0)
+                x1 = min(math.floor(means2d[c, g, 0] + radii[c, g, 0]), width - 1.0)
+                y1 = min(math.floor(means2d[c, g, 1] + radii[c, g, 1]), height - 1.0)
+                if x1 < x0 or y1 < y0:
+                    continue
+                for ty in range(int(y0) // tile, int(y1) // tile + 1):
+                    for tx in range(int(x0) // tile, int(x1) // tile + 1):
+                        t = c * per_image + ty * tiles_x + tx
+                        if pass_ == 0:
+                            counts[t] += 1
+                        else:
+                            gaussian[fill[t]] = g
+                            fill[t] += 1
+    return start, gaussian
+
+
+@njit(inline="always", nogil=True)
+@no_type_check
+def _sigma(conic, c, g, dx, dy, half):
+    return (conic[c, g, 0] * dx * dx + conic[c, g, 2] * dy * dy) * half + conic[c, g, 1] * dx * dy
+
+
+@njit(parallel=True, nogil=True, cache=True, fastmath=_FAST)
+@no_type_check
+def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width, height,
+                      consts, out, t_final, last):
+    """Per tile ``i`` (pairs ``start[i]:start[i + 1]``, front to back): ``out[i, p, c] = sum w feat[cam, g, c]``
+    (the last feature channel is 1: alpha), and ``t_final[i, p]`` and ``last[i, p]`` (one past the last pair
+    composited) for the backward."""
+    num_tiles, num_pix, num_feat = out.shape
+    dtype = means2d.dtype
+    t_stop, zero, one, half = consts[4], consts[5], consts[6], consts[7]
+    for i in prange(num_tiles):
+        s, e = start[i], start[i + 1]
+        cam = i // per_image
+        ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
+        px = np.empty(num_pix, dtype)
+        py = np.empty(num_pix, dtype)
+        trans = np.empty(num_pix, dtype)
+        alive = np.empty(num_pix, dtype)  # 1 until the pixel stops (a float: lanes as wide as the others)
+        weight = np.empty(num_pix, dtype)
+        for p in range(num_pix):
+            px[p], py[p] = ox + p % tile, oy + p // tile
+            inside = px[p] < width and py[p] < height
+            alive[p] = one if inside else zero
+            trans[p] = one if inside else zero
+            last[i, p] = s
+        acc = np.zeros((num_feat, num_pix), dtype)
+        for k in range(s, e):
+            g = gaussian[k]
+            after = np.int32(k + 1)
+            mx, my, log_o = means2d[cam, g, 0], means2d[cam, g, 1], log_opacity[g]
+            for p in range(num_pix):
+                a = _alpha(log_o - _sigma(conics, cam, g, px[p] - mx, py[p] - my, half), consts)
+                t_next = trans[p] * (one - a)
+                take = alive[p] > zero and t_next > t_stop
+                weight[p] = a * trans[p] if take else zero
+                alive[p] = one if take else zero
+                trans[p] = t_next if take else trans[p]
+                last[i, p] = after if take else last[i, p]
+            for c in range(num_feat):
+                fc = feat[cam, g, c]
+                for p in range(num_pix):
+                    acc[c, p] += weight[p] * fc
+            if (k - s) % _ALIVE_CHECK == _ALIVE_CHECK - 1:
+                any_alive = zero
+                for p in range(num_pix):
+                    any_alive += alive[p]
+                if any_alive == zero:
+                    break
+        for p in range(num_pix):
+            t_final[i, p] = trans[p]
+            for c in range(num_feat):
+                out[i, p, c] = acc[c, p]
+
+
+@njit(parallel=True, nogil=True, cache=True, fastmath=_FAST)
+@no_type_check
+def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
+                       t_final, last, grad_out, pair_grad):
+    """Per pair ``k``, from ``grad_out`` [tiles, P, F]: ``pair_grad[k]`` = dL/d(mean x, mean y, conic a, b, c,
+    log opacity) and dL/df for the first F - 1 feature channels (the last, the ones, has none)."""
+    num_tiles, num_pix, num_feat = grad_out.shape
+    dtype = means2d.dtype
+    hi, zero, one, half = consts[2], consts[5], consts[6], consts[7]
+    for i in prange(num_tiles):
+        s = start[i]
+        end = s
+        for p in range(num_pix):
+            end = max(end, last[i, p])
+        if end == s:
+            continue
+        cam = i // per_image
+        ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
+        px = np.empty(num_pix, dtype)
+        py = np.empty(num_pix, dtype)
+        trans = np.empty(num_pix, dtype)
+        later = np.zeros(num_pix, dtype)  # sum over later composited Gaussians of w (g . f)
+        g_dot_f = np.empty(num_pix, dtype)
+        weight = np.empty(num_pix, dtype)
+        grad_e = np.empty(num_pix, dtype)
+        g = np.empty((num_feat, num_pix), dtype)
+        for p in range(num_pix):
+            px[p], py[p] = ox + p % tile, oy + p // tile
+            trans[p] = t_final[i, p]
+            for c in range(num_feat):
+                g[c, p] = grad_out[i, p, c]
+        for k in range(end - 1, s - 1, -1):
+            n = gaussian[k]
+            k32 = np.int32(k)
+            mx, my, log_o = means2d[cam, n, 0], means2d[cam, n, 1], log_opacity[n]
+            ca, cb, cc = conics[cam, n, 0], conics[cam, n, 1], conics[cam, n, 2]
+            for p in range(num_pix):
+                g_dot_f[p] = zero
+            for c in range(num_feat):
+                fc = feat[cam, n, c]
+                for p in range(num_pix):
+                    g_dot_f[p] += g[c, p] * fc
+            for p in range(num_pix):
+                log_a = log_o - _sigma(conics, cam, n, px[p] - mx, py[p] - my, half)
+                a = _alpha(log_a, consts) if k32 < last[i, p] else zero  # 0: not composited
+                one_minus = one - a
+                t_before = trans[p] / one_minus
+                w = a * t_before
+                # dL/dE = alpha dL/dalpha = w (g . f) - later alpha / (1 - alpha); none through the clamp
+                de = w * g_dot_f[p] - later[p] * a / one_minus
+                grad_e[p] = de if log_a < hi else zero
+                weight[p] = w
+                later[p] += w * g_dot_f[p]
+                trans[p] = t_before
+            # E = log o - (a dx^2 / 2 + c dy^2 / 2 + b dx dy), dx = pixel x - mean x
+            s_e = s_x = s_y = s_xx = s_xy = s_yy = zero
+            for p in range(num_pix):
+                de, dx, dy = grad_e[p], px[p] - mx, py[p] - my
+                s_e += de
+                s_x += de * dx
+                s_y += de * dy
+                s_xx += de * dx * dx
+                s_xy += de * dx * dy
+                s_yy += de * dy * dy
+            pair_grad[k, 0] = ca * s_x + cb * s_y
+            pair_grad[k, 1] = cc * s_y + cb * s_x
+            pair_grad[k, 2] = -half * s_xx
+            pair_grad[k, 3] = -s_xy
+            pair_grad[k, 4] = -half * s_yy
+            pair_grad[k, 5] = s_e
+            for c in range(num_feat - 1):
+                total = zero
+                for p in range(num_pix):
+                    total += weight[p] * g[c, p]
+                pair_grad[k, 6 + c] = total
+
+
+@njit(nogil=True, cache=True)
+@no_type_check
+def scatter_pair_grads(pair_grad, start, gaussian, per_image, grad_means2d, grad_conics, grad_log_opacity,
+                       grad_feat):
+    """Sums the pairs' gradients into their Gaussians', pair by pair in order (deterministic)."""
+    num_tiles = len(start) - 1
+    for i in range(num_tiles):
+        cam = i // per_image
+        for k in range(start[i], start[i + 1]):
+            n = gaussian[k]
+            grad_means2d[cam, n, 0] += pair_grad[k, 0]
+            grad_means2d[cam, n, 1] += pair_grad[k, 1]
+            grad_conics[cam, n, 0] += pair_grad[k, 2]
+            grad_conics[cam, n, 1] += pair_grad[k, 3]
+            grad_conics[cam, n, 2] += pair_grad[k, 4]
+            grad_log_opacity[n] += pair_grad[k, 5]
+            for c in range(grad_feat.shape[2]):
+                grad_feat[cam, n, c] += pair_grad[k, 6 + c]

@@ -1,0 +1,83 @@
+"""The fused compositor (``fused.py``) as a torch autograd function: its inputs
+are the projected Gaussians (per camera: screen means, conics, camera z; per
+Gaussian: opacity, colour), its output the composited sums per pixel, and
+its backward hands their gradients to autograd, which carries them on
+through the projection to every Gaussian parameter and the camera."""
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from pastel_core.gaussians.rasterize import fused
+from pastel_core.gaussians.rasterize.project import Projected
+
+
+def _numpy(x: Tensor) -> np.ndarray:
+    return x.detach().contiguous().numpy()
+
+
+class _Fused(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, means2d: Tensor, conics: Tensor, opacities: Tensor, colors: Tensor, depths: Tensor,
+                visible: Tensor, radii: Tensor, width: int, height: int, tile: int) -> Tensor:
+        num_cams, num = depths.shape
+        per_cam = colors.dim() == 3
+        rgb = colors if per_cam else colors[None].expand(num_cams, -1, -1)
+        feat = torch.cat([rgb, depths[..., None], depths.new_ones(num_cams, num, 1)], -1)  # [C, N, D + 2]
+        order = torch.full((num_cams, num), -1, dtype=torch.int64)
+        for cam in range(num_cams):
+            ids = torch.nonzero(visible[cam])[:, 0]
+            ids = ids[torch.argsort(depths[cam, ids].detach(), stable=True)]  # front to back
+            order[cam, :len(ids)] = ids
+        tiles_x, tiles_y = (width + tile - 1) // tile, (height + tile - 1) // tile
+        arrays = {"means2d": _numpy(means2d), "conics": _numpy(conics), "log_opacity": np.log(_numpy(opacities)),
+                  "feat": _numpy(feat)}
+        dtype = arrays["means2d"].dtype
+        start, gaussian = fused.bin_pairs(order.numpy(), arrays["means2d"], _numpy(radii.to(means2d.dtype)), tile,
+                                          tiles_x, tiles_y, width, height)
+        consts = fused.constants(dtype)
+        num_tiles, num_pix = num_cams * tiles_x * tiles_y, tile * tile
+        out = np.empty((num_tiles, num_pix, feat.shape[-1]), dtype)
+        t_final = np.empty((num_tiles, num_pix), dtype)
+        last = np.empty((num_tiles, num_pix), np.int32)
+        fused.composite_forward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
+                                gaussian, tile, tiles_x, tiles_x * tiles_y, width, height, consts, out, t_final, last)
+        ctx.arrays = (arrays, start, gaussian, consts, t_final, last, tile, tiles_x, tiles_y, per_cam)
+        ctx.save_for_backward(opacities)
+        image = torch.from_numpy(out).reshape(num_cams, tiles_y, tiles_x, tile, tile, -1).transpose(2, 3)
+        return image.reshape(num_cams, tiles_y * tile, tiles_x * tile, -1)[:, :height, :width]
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad_image: Tensor):
+        arrays, start, gaussian, consts, t_final, last, tile, tiles_x, tiles_y, per_cam = ctx.arrays
+        (opacities,) = ctx.saved_tensors
+        num_cams, height, width = grad_image.shape[:3]
+        dtype = arrays["means2d"].dtype
+        padded = grad_image.new_zeros(num_cams, tiles_y * tile, tiles_x * tile, grad_image.shape[-1])
+        padded[:, :height, :width] = grad_image
+        grad_tiles = padded.reshape(num_cams, tiles_y, tile, tiles_x, tile, -1).transpose(2, 3)
+        grad_tiles = _numpy(grad_tiles.reshape(num_cams * tiles_x * tiles_y, tile * tile, -1).to(opacities.dtype))
+        num_feat = grad_tiles.shape[-1]
+        pair_grad = np.empty((len(gaussian), 5 + num_feat), dtype)
+        fused.composite_backward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
+                                 gaussian, tile, tiles_x, tiles_x * tiles_y, consts, t_final, last, grad_tiles,
+                                 pair_grad)
+        shape = arrays["means2d"].shape[:2]
+        grads = (np.zeros((*shape, 2), dtype), np.zeros((*shape, 3), dtype), np.zeros(shape[1], dtype),
+                 np.zeros((*shape, num_feat - 1), dtype))
+        fused.scatter_pair_grads(pair_grad, start, gaussian, tiles_x * tiles_y, *grads)
+        grad_means2d, grad_conics, grad_log_opacity, grad_feat = (torch.from_numpy(g) for g in grads)
+        grad_colors = grad_feat[..., :-1] if per_cam else grad_feat[..., :-1].sum(0)
+        return (grad_means2d, grad_conics, grad_log_opacity / opacities.detach(), grad_colors, grad_feat[..., -1],
+                None, None, None, None, None)
+
+
+def composite_fused(proj: Projected, opacities: Tensor, colors: Tensor, width: int, height: int,
+                    tile: int = 8) -> Tensor:
+    """[C, H, W, D + 2]: per pixel, sum w colour, sum w z and sum w (alpha), front to back over the tiles'
+    lists, by the fused kernels (CPU tensors)."""
+    if proj.means2d.device.type != "cpu":
+        raise ValueError(f"the fused compositor runs on CPU tensors, got {proj.means2d.device}")
+    return _Fused.apply(proj.means2d, proj.conics, opacities, colors, proj.depths, proj.visible, proj.radii, width,
+                        height, tile)

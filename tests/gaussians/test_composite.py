@@ -211,3 +211,19 @@ def test_the_float32_exponential_of_the_kernels():
     exact = np.exp(x.astype(np.float32).astype(np.float64))
     assert np.max(np.abs(apply(x.astype(np.float32)) / exact - 1)) < 1.5e-7  # float32's ulp: 6e-8 to 1.2e-7
     assert np.max(np.abs(apply(x) / np.exp(x) - 1)) < 1e-15
+
+
+@pytest.mark.parametrize("backend", ["fused", "torch"])
+def test_gaussians_of_opacity_zero_get_finite_gradients(backend):
+    """A Gaussian whose opacity underflows to 0 (a logit far below zero) is culled: no gradient, and no NaN."""
+    means, quats, log_scales, logits, colours = _scene(n=20, seed=8)
+    logits = torch.cat([logits[:-2], torch.tensor([-1000.0, -1000.0], dtype=F64)]).float().requires_grad_()
+    params = [p.float().requires_grad_() for p in (means, quats, log_scales, colours)]
+    opacities = torch.sigmoid(logits)
+    assert float(opacities[-1]) == 0.0
+    out = rasterize(params[0], params[1], params[2].exp(), opacities, params[3], _cameras(torch.float32),
+                    _intrinsics(29, 21, torch.float32).expand(2, 3, 3), 29, 21, backend=backend)
+    (out.rgb.sum() + out.depth.sum()).backward()
+    for p in [*params, logits]:
+        assert torch.isfinite(p.grad).all()
+    assert float(logits.grad[-2:].abs().sum()) == 0.0 and float(logits.grad.abs().sum()) > 0

@@ -69,8 +69,11 @@ class _Fused(torch.autograd.Function):
         fused.scatter_pair_grads(pair_grad, start, gaussian, tiles_x * tiles_y, *grads)
         grad_means2d, grad_conics, grad_log_opacity, grad_feat = (torch.from_numpy(g) for g in grads)
         grad_colors = grad_feat[..., :-1] if per_cam else grad_feat[..., :-1].sum(0)
-        return (grad_means2d, grad_conics, grad_log_opacity / opacities.detach(), grad_colors, grad_feat[..., -1],
-                None, None, None, None, None)
+        # dL/do = dL/dlog(o) / o, only where some pair was composited (a Gaussian of opacity 0 has none, and
+        # its 0 / 0 would be NaN)
+        grad_opacity = torch.where(grad_log_opacity != 0, grad_log_opacity / opacities.detach(), 0.0)
+        return (grad_means2d, grad_conics, grad_opacity, grad_colors, grad_feat[..., -1], None, None, None, None,
+                None)
 
 
 def composite_fused(proj: Projected, opacities: Tensor, colors: Tensor, width: int, height: int,

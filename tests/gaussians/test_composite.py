@@ -227,3 +227,33 @@ def test_gaussians_of_opacity_zero_get_finite_gradients(backend):
     for p in [*params, logits]:
         assert torch.isfinite(p.grad).all()
     assert float(logits.grad[-2:].abs().sum()) == 0.0 and float(logits.grad.abs().sum()) > 0
+
+
+def test_gaussians_behind_stopped_pixels_get_exactly_no_gradient():
+    """Behind an opaque wall every pixel of a tile stops before the end of its list; the Gaussians there get
+    a gradient of exactly 0, also when the allocator hands out memory that held NaN (the backward must not
+    read pairs it never reached)."""
+    import numpy as np
+
+    gen = torch.Generator().manual_seed(9)
+    n_wall, n_hidden = 6, 40  # six wide, nearly opaque layers, one behind the other
+    wall = torch.tensor([[0.0, 0.0, 0.5]]) + torch.arange(n_wall)[:, None] * torch.tensor([[0.0, 0.0, 0.01]])
+    hidden = torch.randn(n_hidden, 3, generator=gen) * torch.tensor([0.1, 0.1, 0.05]) + torch.tensor([0.0, 0.0, 2.0])
+    means = torch.cat([wall, hidden]).requires_grad_()
+    scales = torch.cat([torch.full((n_wall, 3), 3.0), torch.full((n_hidden, 3), 0.05)])
+    opacities = torch.cat([torch.full((n_wall,), 0.995), torch.full((n_hidden,), 0.8)])
+    quats = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).expand(n_wall + n_hidden, 4)
+    colours = torch.rand(n_wall + n_hidden, 3, generator=gen).requires_grad_()
+    cam = look_at(torch.tensor([[0.0, 0.0, -3.0]]), torch.zeros(1, 3), torch.tensor([[0.0, -1.0, 0.0]]))
+    for _ in range(20):  # used, NaN-filled memory of many sizes back to the allocator
+        junk = [np.full(size, np.nan) for size in range(16, 4096, 16)]
+        del junk
+        means.grad = colours.grad = None
+        out = rasterize(means, quats, scales, opacities, colours, cam, _intrinsics(32, 24, torch.float32)[None],
+                        32, 24, backend="fused")
+        # every pixel composites one layer (alpha up to 0.995) and stops before the next, which would take its
+        # transmittance below 1e-4: none reaches the hidden Gaussians
+        assert float(out.alpha.min()) > 0.99
+        (out.rgb.sum() + out.depth.sum()).backward()
+        assert torch.isfinite(means.grad).all() and torch.isfinite(colours.grad).all()
+        assert float(means.grad[n_wall:].abs().sum()) == 0.0 and float(colours.grad[n_wall:].abs().sum()) == 0.0

@@ -5,6 +5,7 @@ are not multiples of the tile, and small chunks; float64 ``gradcheck`` of
 their analytic backwards."""
 
 import functools
+from pathlib import Path
 
 import pytest
 import torch
@@ -257,3 +258,33 @@ def test_gaussians_behind_stopped_pixels_get_exactly_no_gradient():
         (out.rgb.sum() + out.depth.sum()).backward()
         assert torch.isfinite(means.grad).all() and torch.isfinite(colours.grad).all()
         assert float(means.grad[n_wall:].abs().sum()) == 0.0 and float(colours.grad[n_wall:].abs().sum()) == 0.0
+
+
+def test_compiled_and_cached_kernels_compute_the_same_bits(tmp_path):
+    """A process that compiles the fused kernels and one that loads them from Numba's cache render and
+    differentiate bit for bit alike (fast-math flags broke this; a resumed run must equal an uninterrupted
+    one)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import hashlib, torch\n"
+        "from tests.gaussians.test_composite import _scene, _cameras, _intrinsics\n"
+        "from pastel_core.gaussians.rasterize import rasterize\n"
+        "leaves = [p.float().requires_grad_() for p in _scene(n=150, seed=10)]\n"
+        "means, quats, log_scales, logits, colours = leaves\n"
+        "out = rasterize(means, quats, log_scales.exp(), torch.sigmoid(logits), colours, _cameras(torch.float32),\n"
+        "                _intrinsics(40, 30, torch.float32).expand(2, 3, 3), 40, 30, backend='fused')\n"
+        "(out.rgb.square().sum() + out.depth.sum() + out.alpha.sum()).backward()\n"
+        "h = hashlib.sha256()\n"
+        "for t in [out.rgb, out.depth, out.alpha] + [p.grad for p in leaves]:\n"
+        "    h.update(t.detach().numpy().tobytes())\n"
+        "print(h.hexdigest())\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    root = Path(__file__).resolve().parents[2]
+    run = lambda: subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True,  # noqa: E731
+                                 text=True, check=True).stdout.split()[-1]
+    compiled, cached = run(), run()
+    assert any((tmp_path / "numba").rglob("*.nbc"))  # the second process did load the kernels
+    assert compiled == cached

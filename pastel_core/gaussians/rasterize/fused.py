@@ -40,9 +40,11 @@ from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, T_STOP
 
 LOG_ALPHA_MIN = math.log(ALPHA_MIN)
 LOG_ALPHA_MAX = math.log(ALPHA_MAX)
-# Reassociation lets LLVM vectorise the per-Gaussian sums over a tile's pixels; no approximate
-# reciprocals, and NaN and infinity keep their meaning.
-_FAST = {"reassoc", "contract", "nsz"}
+# No fast-math flags: with reassociation or FMA contraction allowed, the code Numba compiles in a process and
+# the code it loads from its cache gave different roundings (a resumed run would then differ from an
+# uninterrupted one); IEEE arithmetic makes every build compute the same bits. The pixel loops still vectorise
+# (they carry no dependence from pixel to pixel); the sums over a tile's pixels in the backward do not.
+_FAST = False
 _ALIVE_CHECK = 16  # Gaussians between checks whether a tile's pixels have all stopped
 
 

@@ -1,7 +1,7 @@
-"""The fused CPU compositor (Numba): forward and backward of every tile in one
-kernel each, parallel over tiles, the default of the ``torch`` backend on CPU
-(``compositor="fused"``; ``"tiles"`` is the op-by-op torch compositor of
-``composite.py``, kept as the reference and for CUDA tensors).
+"""The fused CPU compositor (Numba) of the ``fused`` backend, the CPU default:
+binning, then forward and backward of every tile in one kernel each,
+parallel over tiles (the ``torch`` backend's op-by-op compositor of
+``composite.py`` stays as the reference and the CUDA path without gsplat).
 
 Why not torch ops: the op-by-op compositor makes about twenty passes over
 every evaluated (pixel, Gaussian) pair and stored 4 bytes per pair for the

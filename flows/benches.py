@@ -46,6 +46,20 @@ def _readings(args: argparse.Namespace) -> dict:
                               shapes=args.shapes, shape_seeds=args.shape_seeds)
 
 
+def _scale(args: argparse.Namespace) -> dict:
+    work = _prefect_work(args.work, "scale")
+    from flows.reconstruct import reconstruct_scene
+
+    return _bench("scale")(work, reconstruct=reconstruct_scene, preset=(args.presets or ["default"])[0])
+
+
+def _gpu(args: argparse.Namespace) -> dict:
+    work = _prefect_work(args.work, "gpu")
+    from flows.reconstruct import reconstruct_scene
+
+    return _bench("gpu")(work, reconstruct=reconstruct_scene)
+
+
 #: Benchmark name -> what runs it on the parsed ``pastel bench`` arguments; returns the JSON-ready result.
 BENCHES: dict[str, Callable[[argparse.Namespace], dict]] = {
     "synth": lambda args: _bench("synth")(args.presets or ["tiny", "demo", "bench"]),
@@ -56,6 +70,8 @@ BENCHES: dict[str, Callable[[argparse.Namespace], dict]] = {
     "prior": lambda args: _bench("prior")([args.scene] if args.scene else None),
     "raster": lambda args: _bench("raster")(),
     "pipeline": _pipeline,
+    "scale": _scale,
+    "gpu": _gpu,
     "estimate": lambda args: _bench("estimate")(args.scene),
     "reliability": lambda args: _bench("reliability")(args.scene, args.work, args.trials,
                                                       child_environment=child_environment),

@@ -9,7 +9,8 @@
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--shape room, --layout video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
-    pastel bench {synth,panorama,coverage,readings,warp,prior,raster,pipeline,estimate,reliability}   benchmarks (JSON)
+    pastel bench {synth,panorama,coverage,readings,warp,prior,raster,pipeline,scale,gpu,estimate,reliability}
+                                                 benchmarks (JSON)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
 (repeatable; ``pastel run --help`` lists every key). Prefect is configured (offline, quiet, embedded
@@ -166,15 +167,17 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("name", choices=list(BENCHES))
     p.add_argument("--json", action="store_true", help="print JSON (always on; kept for symmetry)")
     p.add_argument("--presets", nargs="+", default=None, help="synth: presets to time (default: tiny demo bench); "
-                                                              "coverage: presets measured (default: tiny demo)")
+                                                              "coverage: presets measured (default: tiny demo); scale: "
+                                                              "the parameter preset (default: default)")
     p.add_argument("--seeds", type=int, default=5, help="coverage: seeds 0..N-1 of each preset; readings: of the "
                                                         "arc shape (default 5)")
     p.add_argument("--shapes", nargs="+", default=None, choices=SHAPES[1:],
                    help="readings: the other scene shapes (default: room tabletop orbit)")
     p.add_argument("--shape-seeds", type=int, default=1, help="readings: seeds 0..N-1 of each other shape (default 1)")
     p.add_argument("--scene", type=Path, default=None, help="the scene to run on (default: generated)")
-    p.add_argument("--work", type=Path, default=None, help="pipeline, reliability: work folder (default: a "
-                                                           "temporary one)")
+    p.add_argument("--work", type=Path, default=None, help="pipeline, reliability, scale, gpu: work folder "
+                                                           "(default: a temporary one); scale rewrites "
+                                                           "WORK/scale.json after each setting")
     p.add_argument("--trials", type=int, default=3, help="reliability: kills per stage (default 3)")
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     return parser

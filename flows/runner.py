@@ -65,7 +65,7 @@ class StageRunner:
                 self.records.append(StageRecord(
                     name=stage, status=StageStatus.FAILED, seconds=time.perf_counter() - start, cache_hit=False,
                     code_version=stage_code_version(stage), error=one_line(exc), queued_seconds=sum(times.waits),
-                    compute_seconds=sum(times.compute)))
+                    compute_seconds=sum(times.compute), peak_rss_gib=times.peak_rss_gib()))
                 raise
         self._copy_figures(stage, manifest)
         rel = f"stages/{stage}.json"
@@ -74,7 +74,7 @@ class StageRunner:
             name=stage, status=StageStatus.CACHED if cache_hit else StageStatus.COMPLETED,
             seconds=time.perf_counter() - start, cache_hit=cache_hit, manifest=rel,
             code_version=stage_code_version(stage), queued_seconds=sum(times.waits),
-            compute_seconds=sum(times.compute)))
+            compute_seconds=sum(times.compute), peak_rss_gib=times.peak_rss_gib()))
         logger.info("stage %s: %s in %.2f s", stage, "cached" if cache_hit else "completed",
                     time.perf_counter() - start)
         return manifest

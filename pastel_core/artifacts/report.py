@@ -30,6 +30,9 @@ class StageRecord(BaseModel):
                                                          "slot (heavy stages of a dataset job).")
     compute_seconds: float = Field(0.0, ge=0, description="Part of the wall time spent in the stage's pastel_core "
                                                           "function (0 for a cache hit); the rest is orchestration.")
+    peak_rss_gib: float | None = Field(None, ge=0, description="Peak resident memory (GiB) of the process while the "
+                                                               "stage's pastel_core function ran (Linux; None for "
+                                                               "a cache hit or elsewhere).")
 
 
 class RunReport(BaseModel):

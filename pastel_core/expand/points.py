@@ -106,6 +106,30 @@ def merge_static_cloud(
     return points, StaticCloudStats(total, after_voxels, len(xyz), voxel_size_m)
 
 
+def thin_cloud(points: SplatPoints, max_points: int) -> SplatPoints:
+    """``points`` with at most ``max_points`` points: voxel-downsampled (open3d averages positions, colours and
+    footprints per voxel) on a grid grown until few enough voxels are occupied; every point then stands for
+    at least its voxel. The cloud as it is when it already fits."""
+    num = len(points.points_in_world)
+    if num <= max_points:
+        return points
+    if max_points < 1:
+        return SplatPoints(points.points_in_world[:0], points.rgb[:0], points.spacing_m[:0])
+    cloud = _cloud(points.points_in_world.double().numpy(), points.rgb.double().numpy() / 255.0,
+                   points.spacing_m.double().numpy())
+    # surfaces: occupied voxels fall with the square of their size
+    voxel = float(points.spacing_m.double().median()) * math.sqrt(num / max_points)
+    while True:
+        thinned = cloud.voxel_down_sample(voxel)
+        if len(thinned.points) <= max_points:
+            break
+        voxel *= 1.1
+    xyz = torch.from_numpy(np.asarray(thinned.points, dtype=np.float32).copy())
+    rgb = torch.from_numpy(np.round(np.asarray(thinned.colors) * 255).clip(0, 255).astype(np.uint8))
+    spacing = np.maximum(np.asarray(thinned.normals)[:, 0], voxel).astype(np.float32)
+    return SplatPoints(xyz, rgb, torch.from_numpy(spacing))
+
+
 def moving_points(frames: Frames, t: int, static_too: bool = False) -> SplatPoints:
     """Frame t's moving points (``static_too``: all its points); each stands for its source pixel's
     footprint ``z / f``."""

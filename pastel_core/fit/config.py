@@ -11,7 +11,8 @@ class FitConfig(BaseModel):
     steps: int = Field(600, ge=1, description="Optimisation steps (one training frame each).")
     num_bases: int = Field(10, ge=1, description="Motion bases K (Shape of Motion: 10).")
     max_dynamic_init: int = Field(4000, ge=0, description="Dynamic Gaussians at initialisation (subsampled).")
-    max_gaussians: int = Field(40000, ge=1, description="Budget of Gaussians for densification.")
+    max_gaussians: int = Field(40000, ge=1, description="Budget of Gaussians: the initial static cloud is "
+                                                        "thinned to fit it, densification stops at it.")
     init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity.")
     lr_means: float = Field(2e-3, gt=0, description="Position learning rate x scene extent.")
     lr_quats: float = Field(5e-3, gt=0, description="Quaternion learning rate.")

@@ -30,7 +30,8 @@ def fit_stage(scene: SceneArtifact, cloud: StaticCloudArtifact, cfg: FitConfig, 
     frames = load_frames(scene, store)
     static = load_static_cloud(cloud, store)
     device = resolve_device(cfg.device)
-    model = init_scene(frames, static, cfg.num_bases, cfg.max_dynamic_init, cfg.init_opacity, cfg.seed).to(device)
+    model = init_scene(frames, static, cfg.num_bases, cfg.max_dynamic_init, cfg.init_opacity, cfg.seed,
+                       max_gaussians=cfg.max_gaussians).to(device)
     views = TrainingViews(scene, store, device)
     initial = train_psnr(model, views)
     log = FitLog()

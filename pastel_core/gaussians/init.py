@@ -1,7 +1,12 @@
 """A ``GaussianScene`` initialised from the training frames, without a tracker.
 
 * Static Gaussians: the view expansion's merged static cloud (``expand``),
-  one isotropic Gaussian per point with sigma = half the point spacing.
+  one isotropic Gaussian per point with sigma = half the point spacing. The
+  cloud holds a point per source pixel at the median depth, which at
+  DyCheck's size is far more than the fit's budget (690k points for 200
+  frames of 360x480); where static and dynamic Gaussians together would
+  exceed ``max_gaussians``, the cloud is first thinned on a coarser voxel
+  grid (``expand.points.thin_cloud``) to what the dynamic ones leave.
 * Dynamic Gaussians: the moving points of the canonical frame (the frame
   with the most moving pixels), subsampled to the budget. They are clustered
   into K groups by k-means; each group's centroid is followed through time
@@ -15,7 +20,7 @@
 import numpy as np
 import torch
 
-from pastel_core.expand.points import Frames, moving_points
+from pastel_core.expand.points import Frames, moving_points, thin_cloud
 from pastel_core.expand.warp import SplatPoints
 from pastel_core.gaussians.model import GaussianScene, GaussianSet
 from pastel_core.gaussians.motion import MotionBases
@@ -74,12 +79,15 @@ def track_centroids(frames: Frames, centroids: torch.Tensor, canonical_t: int) -
 
 
 def init_scene(frames: Frames, static: SplatPoints, num_bases: int, max_dynamic: int, opacity: float,
-               seed: int = 0) -> GaussianScene:
+               seed: int = 0, max_gaussians: int | None = None) -> GaussianScene:
     num_frames = len(frames.depth_m)
     counts = [0 if frames.dynamic_mask is None else int(np.asarray(frames.dynamic_mask[t]).sum())
               for t in range(num_frames)]
     canonical_t = int(np.argmax(counts))
     moving = moving_points(frames, canonical_t) if counts[canonical_t] else None
+    if max_gaussians is not None:
+        num_moving = 0 if moving is None else min(len(moving.points_in_world), max_dynamic)
+        static = thin_cloud(static, max(max_gaussians - num_moving, 0))
     if moving is None or len(moving.points_in_world) == 0:
         empty = SplatPoints(torch.zeros(0, 3), torch.zeros(0, 3, dtype=torch.uint8), torch.zeros(0))
         return GaussianScene(gaussians_from_points(static, opacity), gaussians_from_points(empty, opacity),

@@ -239,6 +239,7 @@ def write_scene_report(run_dir: Path) -> Path:
     validation, tables, protocol = _evaluation(run, media)
     stages = [{"name": s.name, "status": s.status.value, "seconds": f"{s.seconds:.2f}",
                "compute": f"{s.compute_seconds:.2f}", "queued": f"{s.queued_seconds:.2f}",
+               "memory": "" if s.peak_rss_gib is None else f"{s.peak_rss_gib:.2f}",
                "cache": "hit" if s.cache_hit else "", "error": s.error or ""} for s in report.stages]
     context = {
         "title": f"pastel: {report.scene}", "report": report, "stages": stages,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from pastel_core.expand.points import Frames, auto_voxel_size, merge_static_cloud, moving_points
+from pastel_core.expand.points import Frames, auto_voxel_size, merge_static_cloud, moving_points, thin_cloud
 from pastel_core.expand.warp import SplatPoints, splat_points
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import make_transform
@@ -69,3 +69,31 @@ def test_bad_voxel_and_empty_input_are_refused():
     with pytest.raises(ValueError, match="no frame"):
         merge_static_cloud(empty, 0.01)
     assert auto_voxel_size(_frames(), 1.0) == pytest.approx(float(np.median(_frames().depth_m[:, ::8, ::8])) / 20, 0.3)
+
+
+def _plane(side: int, spacing: float) -> SplatPoints:
+    """A ``side x side`` grid of points on the plane z = 2, ``spacing`` apart; red on the left half."""
+    u, v = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
+    xyz = np.stack([u.ravel() * spacing, v.ravel() * spacing, np.full(u.size, 2.0)], 1).astype(np.float32)
+    rgb = np.zeros((u.size, 3), np.uint8)
+    rgb[u.ravel() < side // 2, 0] = 255
+    return SplatPoints(torch.from_numpy(xyz), torch.from_numpy(rgb), torch.full((u.size,), spacing))
+
+
+def test_a_cloud_is_thinned_to_its_budget_on_a_coarser_grid():
+    cloud = _plane(200, 0.01)  # 40,000 points
+    assert thin_cloud(cloud, 40_000) is cloud  # it fits: as it is
+    thinned = thin_cloud(cloud, 5_000)
+    num = len(thinned.points_in_world)
+    # at most the budget, and not far below it (the grid grows in steps of 10%: 1.1^2 fewer voxels a step)
+    assert 5_000 / 1.1**2 / 1.2 <= num <= 5_000
+    np.testing.assert_allclose(thinned.points_in_world[:, 2].numpy(), 2.0, atol=1e-6)  # still on the plane
+    # the points still cover the plane: each stands for a patch of its voxel, which covers the plane's area
+    assert float((thinned.spacing_m**2).sum()) >= 0.9 * (200 * 0.01) ** 2
+    assert float(thinned.spacing_m.min()) > 0.01
+    # colours are means of their voxel: the left half stays red, the right half black, a seam in between
+    red = thinned.rgb[:, 0].numpy()
+    left = thinned.points_in_world[:, 0].numpy() < 0.9
+    right = thinned.points_in_world[:, 0].numpy() > 1.1
+    assert (red[left] == 255).all() and (red[right] == 0).all()
+    assert len(thin_cloud(cloud, 0).points_in_world) == 0

@@ -31,3 +31,16 @@ def test_fit_runs_on_cuda(tiny_expanded):  # pragma: no cover - no GPU in CI
     cfg = FitConfig(steps=100, densify_from=40, densify_every=50, device="cuda")
     stats = fit_stage(scene, cloud, cfg, store).stats
     assert stats.final_train_psnr > stats.initial_train_psnr + 3
+
+
+def test_the_initial_scene_fits_the_gaussian_budget(tiny_expanded):
+    """A static cloud larger than the budget is thinned at initialisation; the dynamic Gaussians are kept."""
+    scene, cloud, store = tiny_expanded.scene, tiny_expanded.expanded.static_cloud, tiny_expanded.store
+    full = fit_stage(scene, cloud, FitConfig(steps=1), store).stats
+    assert full.num_static == cloud.num_points  # within the default budget: the whole cloud
+    budget = full.num_dynamic + cloud.num_points // 4
+    thinned = fit_stage(scene, cloud, FitConfig(steps=1, max_gaussians=budget), store).stats
+    assert thinned.num_dynamic == full.num_dynamic
+    assert budget / 1.5 < thinned.num_static + thinned.num_dynamic <= budget
+    # a quarter of the points, each standing for a larger patch: still a picture of the scene, a little blurred
+    assert thinned.initial_train_psnr > full.initial_train_psnr - 3.0, (thinned, full)

@@ -16,8 +16,9 @@ Gaussians (jittered by a tenth of their scale) up to ``counts``. From these it f
 and per step, seconds against the Gaussian count (a line), and projects the ``default`` and
 ``paper`` presets on a 360x480 scene of 400 frames, here and on a GPU at gsplat's published rate.
 
-The sgemm rate of the machine is measured at the start and at the end, so that absolute times
-can be read against it. Targets (360x480, 200 frames, 2 cores): the default preset end to end in
+A run of the ``smoke`` preset on a tiny scene comes first, so that no setting pays for compiling
+the Numba kernels. The sgemm rate of the machine is measured at the start and at the end, so that
+absolute times can be read against it. Targets (360x480, 200 frames, 2 cores): the default preset end to end in
 at most 20 minutes and under 8 GiB; everything in a fit step but rasterization (projection,
 binning, compositing) at most 30% of it.
 """
@@ -31,6 +32,7 @@ import numpy as np
 import torch
 
 from bench.raster import machine_limits
+from bench.scale_figure import write_ladder_figure
 from bench.step_profile import profile_steps
 from pastel_core.artifacts.gaussians import GaussianSceneArtifact
 from pastel_core.artifacts.models import SceneArtifact
@@ -203,10 +205,23 @@ def project(model: dict, rows: list[dict]) -> dict:
     return out
 
 
+def _warm_up(work: Path, reconstruct: Callable[..., RunReport], store: StoreSpec) -> float:
+    """The smoke preset on a tiny scene first, so that the first setting does not pay for compiling the Numba
+    kernels (cached under the work folder) and loading the libraries."""
+    from pastel_core.synth.generate import generate_scene
+
+    scene = work / "scenes" / "warm-up-tiny"
+    if not (scene / "dataset.json").is_file():
+        generate_scene(scene, "tiny", seed=0)
+    start = time.perf_counter()
+    reconstruct(scene=scene.resolve(), out=work / "runs" / "warm-up", store=store, params=preset_params("smoke"))
+    return time.perf_counter() - start
+
+
 def bench_scale(work: Path, *, reconstruct: Callable[..., RunReport], settings=SETTINGS, preset: str = "default",
                 counts=COUNTS) -> dict:
     """Run the ladder under ``work`` (scenes/, runs/, store/); ``scale.json`` there is rewritten after each
-    setting, so that a stopped ladder keeps its finished rows.
+    setting, so that a stopped ladder keeps its finished rows; ``scale.png`` is the log-log figure.
 
     Prefect must be configured under ``work`` before ``reconstruct``'s module imported it (``pastel bench scale``
     does so).
@@ -217,6 +232,7 @@ def bench_scale(work: Path, *, reconstruct: Callable[..., RunReport], settings=S
                     "targets": TARGETS}
     params = with_overrides(preset_params(preset), {"ingest.factor": 1}, origin="bench scale")
     store_spec = StoreSpec(root=work / "store")
+    result["warm_up_seconds"] = _warm_up(work, reconstruct, store_spec)
     for factor, frames in settings:
         scene = ladder_scene(work / "scenes", factor, frames)
         run = work / "runs" / scene.name
@@ -243,4 +259,5 @@ def bench_scale(work: Path, *, reconstruct: Callable[..., RunReport], settings=S
             "outside_rasterization_share": fit_share is not None
             and fit_share <= TARGETS["outside_rasterization_share_max"]}
     (work / "scale.json").write_text(json.dumps(result, indent=2))
+    result["figure"] = str(write_ladder_figure(result, work / "scale.png"))
     return result

@@ -3,7 +3,8 @@
 
 Per step, one training frame t (a fixed-seed permutation per epoch):
 
-* colour: ``0.8 L1 + 0.2 (1 - SSIM)`` (kornia's SSIM, 11-tap Gaussian);
+* colour: ``0.8 L1 + 0.2 (1 - SSIM)`` (kornia's SSIM, 11-tap Gaussian; on the CPU
+  fused in Numba, ``ssim.py``);
 * depth: L1 of rendered vs. input z-depth over valid pixels, divided by the
   frame's median depth (so the weight does not depend on the scene's scale);
 * mask: MSE between the rendered alpha of the dynamic Gaussians (an extra
@@ -24,11 +25,11 @@ import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
-import kornia
 import torch
 from torch import Tensor
 
 from pastel_core.fit.config import FitConfig
+from pastel_core.fit.ssim import ssim_mean
 from pastel_core.gaussians.densify import DensifyConfig, GradStats, densify_set
 from pastel_core.gaussians.model import GaussianScene
 from pastel_core.gaussians.rasterize import Rasterized, rasterize
@@ -88,7 +89,7 @@ def rgb_loss(render: Tensor, target: Tensor, ssim_weight: float, mask: Tensor | 
     l1 = (render - target).abs().mean()
     if ssim_weight == 0:
         return l1
-    ssim = kornia.metrics.ssim(render.permute(2, 0, 1)[None], target.permute(2, 0, 1)[None], 11).mean()
+    ssim = ssim_mean(render, target)
     return (1 - ssim_weight) * l1 + ssim_weight * (1 - ssim)
 
 

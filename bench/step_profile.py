@@ -187,6 +187,7 @@ def profile_steps() -> Iterator[StepProfile]:
         mock.patch.object(model.GaussianScene, "at_time", prof._wrap_timed("projection", at_time)),
         mock.patch.object(render, "covariance", prof._wrap_timed("projection", render.covariance)),
         mock.patch.object(render, "project_gaussians", prof._wrap_timed("projection", render.project_gaussians)),
+        mock.patch.object(render, "project_fused", prof._wrap_timed("projection", render.project_fused)),
         mock.patch.object(fused, "composite_forward", prof._wrap_timed("compositing", fused.composite_forward)),
         mock.patch.object(fused_autograd._Fused, "forward", staticmethod(prof._fused_forward(fused_forward))),
         mock.patch.object(fused_autograd._Fused, "backward", staticmethod(prof._fused_backward(fused_backward))),

@@ -261,9 +261,9 @@ def test_gaussians_behind_stopped_pixels_get_exactly_no_gradient():
 
 
 def test_compiled_and_cached_kernels_compute_the_same_bits(tmp_path):
-    """A process that compiles the fused kernels and one that loads them from Numba's cache render and
-    differentiate bit for bit alike (fast-math flags broke this; a resumed run must equal an uninterrupted
-    one)."""
+    """A process that compiles the fused kernels (projection, compositor, and the fit's SSIM) and one that loads
+    them from Numba's cache render and differentiate bit for bit alike (fast-math flags broke this; a resumed
+    run must equal an uninterrupted one)."""
     import os
     import subprocess
     import sys
@@ -271,12 +271,14 @@ def test_compiled_and_cached_kernels_compute_the_same_bits(tmp_path):
     code = (
         "import hashlib, torch\n"
         "from tests.gaussians.test_composite import _scene, _cameras, _intrinsics\n"
+        "from pastel_core.fit.ssim import ssim_mean\n"
         "from pastel_core.gaussians.rasterize import rasterize\n"
         "leaves = [p.float().requires_grad_() for p in _scene(n=150, seed=10)]\n"
         "means, quats, log_scales, logits, colours = leaves\n"
         "out = rasterize(means, quats, log_scales.exp(), torch.sigmoid(logits), colours, _cameras(torch.float32),\n"
         "                _intrinsics(40, 30, torch.float32).expand(2, 3, 3), 40, 30, backend='fused')\n"
-        "(out.rgb.square().sum() + out.depth.sum() + out.alpha.sum()).backward()\n"
+        "ssim = ssim_mean(out.rgb[0], torch.linspace(0, 1, 40 * 30 * 3).reshape(30, 40, 3))\n"
+        "(out.rgb.square().sum() + out.depth.sum() + out.alpha.sum() + ssim).backward()\n"
         "h = hashlib.sha256()\n"
         "for t in [out.rgb, out.depth, out.alpha] + [p.grad for p in leaves]:\n"
         "    h.update(t.detach().numpy().tobytes())\n"

@@ -2,8 +2,10 @@
 
 Backends (``backend=``):
 
-* ``"fused"``: CPU: the gsplat-1.5.3 projection (``project``) and binning in
-  PyTorch, then the fused Numba compositor (``fused``), forward and backward.
+* ``"fused"``: CPU: the gsplat-1.5.3 projection fused in Numba
+  (``fused_project``; the torch one, ``project``, when the intrinsics need a
+  gradient), the binning, and the fused Numba compositor (``fused``),
+  forward and backward.
 * ``"torch"``: pure PyTorch, CPU or CUDA: the same projection, and the tiled
   compositor of torch ops with its analytic backward (``composite``); the
   reference the fused one is measured against, and the CUDA path without
@@ -31,6 +33,7 @@ from torch import Tensor
 
 from pastel_core.errors import BackendError, ShapeError
 from pastel_core.gaussians.rasterize.composite import composite_tiles
+from pastel_core.gaussians.rasterize.fused_project import project_fused
 from pastel_core.gaussians.rasterize.gsplat_backend import gsplat_available, rasterize_gsplat
 from pastel_core.gaussians.rasterize.project import covariance, project_gaussians
 from pastel_core.gaussians.rasterize.reference import composite_dense
@@ -101,8 +104,11 @@ def rasterize(
         rgb, depth, alpha, meta = rasterize_gsplat(means, quats_wxyz, scales, opacities, colors, cam_from_world, K,
                                                    width, height, near, far, background, sh_degree)
         return Rasterized(rgb, depth, alpha, meta["means2d"], meta["radii"], chosen)
-    proj = project_gaussians(means, covariance(quats_wxyz, scales), opacities, cam_from_world, K, width, height,
-                             near, far)
+    if chosen == "fused" and not K.requires_grad:
+        proj = project_fused(means, quats_wxyz, scales, opacities, cam_from_world, K, width, height, near, far)
+    else:
+        proj = project_gaussians(means, covariance(quats_wxyz, scales), opacities, cam_from_world, K, width,
+                                 height, near, far)
     if sh_degree is not None:
         colors = sh_to_rgb(colors, means, camera_centers(cam_from_world), sh_degree)
     bg = None if background is None else background.reshape(-1, 1, 1, colors.shape[-1])  # [1 or C, 1, 1, D]

@@ -38,7 +38,7 @@ def ladder_figure(result: dict, width: int = 960, height: int = 540) -> np.ndarr
         text(img, f"{10.0 ** decade:g} s", (6.0, py(decade) + 4), (60, 60, 60), 0.4, halo=None)
     for tick in np.arange(lo_x, hi_x + 1e-9, 0.5):
         polyline(img, np.array([[px(tick), y0], [px(tick), y1]]), GRID_RGB, 1, outline=None)
-        text(img, f"{10.0 ** tick / 1e6:.2g} M", (px(tick) - 16, float(y1 + 16)), (60, 60, 60), 0.4, halo=None)
+        text(img, f"{10.0 ** tick / 1e6:.3g} M", (px(tick) - 16, float(y1 + 16)), (60, 60, 60), 0.4, halo=None)
     text(img, "pixels x frames", (float(x0 + (x1 - x0) / 2 - 50), float(height - 12)), (0, 0, 0), 0.45, halo=None)
     for i, (name, values) in enumerate(series.items()):
         colour = (0, 0, 0) if name == "total" else _STAGE_RGB[(i - 1) % len(_STAGE_RGB)]

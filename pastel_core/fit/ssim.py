@@ -10,7 +10,7 @@ runs each of the five blurred moments and their gradients as separate convolutio
 elementwise passes over full-size tensors. Here each row is blurred for all five moments at once,
 tap by tap over contiguous memory, and the backward is the analytic gradient of the map through
 the blur's adjoint (the filter transposed, what fell on the reflected border folded back onto its
-source), also fused: 19-26 ms against kornia's 54-81 ms for a 360x480 RGB image, forward and
+source), also fused: 19-21 ms against kornia's 54-81 ms for a 360x480 RGB image, forward and
 backward, side by side on 2 cores. It agrees with kornia to 1e-12 in float64, in values
 and gradients (``tests/fit/test_ssim.py``); CUDA tensors still go to kornia. Every sum is taken in a
 fixed order (per row, then over the rows), so the result does not depend on the thread count.

@@ -21,25 +21,25 @@ from pathlib import Path
 
 import torch
 
-from bench.scale import _manifest, ladder_scene, per_step_by_count
+from bench.scale import ladder_scene, per_step_by_count
 from pastel_core.artifacts.expand import ExpandArtifact
-from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.report import RunReport
-from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.presets import preset_params
 from pastel_core.params import with_overrides
+from pastel_core.report.load import load_run
 
 COUNTS = (250_000, 500_000)
 
 
-def _paper_fit(run: Path, store: ArtifactStore, steps: int) -> dict:
+def _paper_fit(run: Path, steps: int) -> dict:
     from pastel_core.fit.stage import fit_stage
 
-    scene = _manifest(run, "estimate", SceneArtifact)
-    cloud = _manifest(run, "expand", ExpandArtifact).static_cloud
+    folder = load_run(run)
+    cloud = folder.manifest("expand", ExpandArtifact).static_cloud
     cfg = preset_params("paper").fit.model_copy(update={"steps": steps, "device": "cuda"})
     start = time.perf_counter()
-    stats = fit_stage(scene, cloud, cfg, store).stats
+    stats = fit_stage(folder.scene, cloud, cfg, folder.store).stats
     return {"steps": steps, "stage_seconds": time.perf_counter() - start, "loop_seconds": stats.seconds,
             "steps_per_second": stats.steps_per_second, "gaussians": stats.num_static + stats.num_dynamic,
             "densify_events": len(stats.densify_events)}
@@ -68,16 +68,14 @@ def bench_gpu(work: Path, *, reconstruct: Callable[..., RunReport], paper_steps:
                                         for s in report.stages}}
     if report.status != "completed":
         return result
-    store = ArtifactStore(store_spec)
     steps = {}
     for backend, device in (("gsplat", "cuda"), ("torch", "cuda"), ("fused", "cpu")):
         if backend == "gsplat" and not gsplat_available():
             steps[backend] = "gsplat does not import (or sees no CUDA): not measured"
             continue
-        steps[backend] = per_step_by_count(run, store, counts if device == "cuda" else (), backend=backend,
-                                           device=device)
+        steps[backend] = per_step_by_count(run, counts if device == "cuda" else (), backend=backend, device=device)
     result["seconds_per_step"] = steps
-    paper = _paper_fit(run, store, paper_steps)
+    paper = _paper_fit(run, paper_steps)
     params = preset_params("paper")
     loops = (params.fit.steps + params.refine.steps) / paper["steps_per_second"]
     others = sum(s.compute_seconds for s in report.stages if s.name not in ("fit", "refine"))

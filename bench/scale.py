@@ -35,11 +35,11 @@ from bench.raster import machine_limits
 from bench.scale_figure import write_ladder_figure
 from bench.step_profile import profile_steps
 from pastel_core.artifacts.gaussians import GaussianSceneArtifact
-from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.report import RunReport
-from pastel_core.fileio.store import ArtifactStore, StoreSpec
+from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.presets import PRESETS, preset_params
 from pastel_core.params import with_overrides
+from pastel_core.report.load import load_run
 
 SETTINGS = ((4, 48), (2, 48), (1, 48), (1, 200))  # (factor, training frames)
 FULL_SIZE = (360, 480)  # the bench preset's 1x (width, height)
@@ -61,19 +61,16 @@ def ladder_scene(root: Path, factor: int, frames: int) -> Path:
     out = root / f"bench-f{factor}-t{frames}"
     if not (out / "dataset.json").is_file():
         base = shaped_config(presets[SynthPreset.BENCH], SceneShape.ARC)
-        cfg = base.model_copy(update={"width_px": base.width_px // factor, "height_px": base.height_px // factor,
-                                      "num_train_frames": frames})
-        generate_scene(out, SynthPreset.BENCH, seed=0, config=type(base).model_validate(cfg.model_dump()))
+        cfg = type(base).model_validate(base.model_dump() | {
+            "width_px": base.width_px // factor, "height_px": base.height_px // factor, "num_train_frames": frames})
+        generate_scene(out, SynthPreset.BENCH, seed=0, config=cfg)
     return out
 
 
-def _manifest(run: Path, stage: str, model):
-    return model.model_validate_json((run / "stages" / f"{stage}.json").read_text())
-
-
 def _row(factor: int, frames: int, report: RunReport, run: Path, profile: dict) -> dict:
-    fitted = _manifest(run, "fit", GaussianSceneArtifact).stats
-    refined = _manifest(run, "refine", GaussianSceneArtifact).stats
+    folder = load_run(run)
+    fitted = folder.manifest("fit", GaussianSceneArtifact).stats
+    refined = folder.manifest("refine", GaussianSceneArtifact).stats
     width, height = FULL_SIZE[0] // factor, FULL_SIZE[1] // factor
     peaks = [s.peak_rss_gib for s in report.stages if s.peak_rss_gib is not None]
     return {
@@ -109,7 +106,7 @@ def _replicated(scene, total: int, seed: int = 0):
     return GaussianScene.from_arrays(arrays)
 
 
-def per_step_by_count(run: Path, store: ArtifactStore, counts=COUNTS, steps: int = 12, *, backend: str = "auto",
+def per_step_by_count(run: Path, counts=COUNTS, steps: int = 12, *, backend: str = "auto",
                       device: str = "cpu") -> list[dict]:
     """Seconds per real training step (no densification) of the run's refined scene at its own Gaussian count
     and at ``counts``, on the run's training frames (median and best of the steps after a warm-up step)."""
@@ -117,11 +114,11 @@ def per_step_by_count(run: Path, store: ArtifactStore, counts=COUNTS, steps: int
     from pastel_core.fit.views import TrainingViews
     from pastel_core.gaussians.checkpoint import load_checkpoint
 
-    scene = _manifest(run, "estimate", SceneArtifact)
-    refined = _manifest(run, "refine", GaussianSceneArtifact)
+    folder = load_run(run)
+    refined = folder.manifest("refine", GaussianSceneArtifact)
     fit_cfg = preset_params("default").fit.model_copy(update={"backend": backend, "device": device})
-    base = load_checkpoint(refined.checkpoint, store)
-    views = TrainingViews(scene, store, torch.device(device))
+    base = load_checkpoint(refined.checkpoint, folder.store)
+    views = TrainingViews(folder.scene, folder.store, torch.device(device))
     own = len(base.static) + len(base.dynamic)
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
     rows = []
@@ -241,8 +238,7 @@ def bench_scale(work: Path, *, reconstruct: Callable[..., RunReport], settings=S
         result["rows"].append(_row(factor, frames, report, run, {k: v.as_json() for k, v in prof.loops.items()}))
         (work / "scale.json").write_text(json.dumps(result, indent=2))
     largest = max(result["rows"], key=lambda r: (r["width"] * r["height"], r["frames"]))
-    by_count = per_step_by_count(work / "runs" / f"bench-f{largest['factor']}-t{largest['frames']}",
-                                 ArtifactStore(store_spec), counts)
+    by_count = per_step_by_count(work / "runs" / f"bench-f{largest['factor']}-t{largest['frames']}", counts)
     for r in by_count:
         r |= {"width": largest["width"], "height": largest["height"]}
     result["per_step_by_count"] = by_count

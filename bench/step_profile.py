@@ -39,6 +39,7 @@ from pastel_core.gaussians import densify, model
 from pastel_core.gaussians.rasterize import fused, fused_autograd, render
 
 PHASES = ("data", "projection", "binning", "compositing", "loss", "optimizer", "densification", "other")
+RASTER = ("projection", "binning", "compositing")
 
 
 @dataclass
@@ -53,8 +54,8 @@ class LoopProfile:
         shares = {k: v / self.seconds for k, v in self.phases.items()} if self.seconds else {}
         return {"steps": self.steps, "seconds": self.seconds,
                 "ms_per_step": {k: 1e3 * v / max(self.steps, 1) for k, v in self.phases.items()},
-                "share": shares, "outside_rasterization_share": (1.0 - sum(shares.get(k, 0.0) for k in (
-                    "projection", "binning", "compositing"))) if shares else None}
+                "share": shares,
+                "outside_rasterization_share": (1.0 - sum(shares.get(k, 0.0) for k in RASTER)) if shares else None}
 
 
 class StepProfile:
@@ -66,6 +67,10 @@ class StepProfile:
         self._backward_start = 0.0
         self._rgb_reached = 0.0
         self._composite_backward = 0.0
+        self._raster_rest = 0.0  # the raster entry point's own time outside its phases (checks, background)
+
+    def _raster_seconds(self) -> float:
+        return sum(self._loop.phases[k] for k in RASTER) if self._loop is not None else 0.0
 
     def add(self, phase: str, seconds: float) -> None:
         if self._loop is not None:
@@ -105,12 +110,11 @@ class StepProfile:
     def _view_loss(self, original):
         def run(scene, view, cfg, width, height):
             start = time.perf_counter()
-            raster_before = sum(self._loop.phases[k] for k in ("projection", "binning", "compositing")) \
-                if self._loop else 0.0
+            raster_before = self._raster_seconds()
             result = original(scene, view, cfg, width, height)
             if self._loop is not None:
                 self._loop.steps += 1
-                raster = sum(self._loop.phases[k] for k in ("projection", "binning", "compositing")) - raster_before
+                raster = self._raster_seconds() - raster_before
                 self._loop.phases["loss"] += time.perf_counter() - start - raster - self._raster_rest
                 self._raster_rest = 0.0
             self._backward_start = time.perf_counter()
@@ -122,11 +126,10 @@ class StepProfile:
     def _rasterize(self, original):
         def run(*args, **kwargs):
             start = time.perf_counter()
-            before = sum(self._loop.phases[k] for k in ("projection", "binning", "compositing")) if self._loop else 0
+            before = self._raster_seconds()
             out = original(*args, **kwargs)
             if self._loop is not None:
-                inside = sum(self._loop.phases[k] for k in ("projection", "binning", "compositing")) - before
-                self._raster_rest = time.perf_counter() - start - inside  # checks, background: "other"
+                self._raster_rest = time.perf_counter() - start - (self._raster_seconds() - before)
                 if out.rgb.requires_grad:
                     out.rgb.register_hook(self._reached_rgb)
             return out
@@ -167,8 +170,6 @@ class StepProfile:
             self.add("optimizer", time.perf_counter() - start)
             return result
         return run
-
-    _raster_rest = 0.0
 
 
 @contextlib.contextmanager

@@ -111,6 +111,18 @@ def _moments(x, y, w, ch, out):
 
 
 @no_type_check
+@njit(inline="always", nogil=True)
+def _terms(m, i, t, c1, c2):
+    """The SSIM map's four factors at (row i, flat index t): numerator a b over denominator cc d."""
+    m1, m2 = m[0, i, t], m[1, i, t]
+    a = 2 * m1 * m2 + c1
+    b = 2 * (m[4, i, t] - m1 * m2) + c2
+    cc = m1 * m1 + m2 * m2 + c1
+    d = (m[2, i, t] - m1 * m1) + (m[3, i, t] - m2 * m2) + c2
+    return m1, m2, a, b, cc, d
+
+
+@no_type_check
 @njit(parallel=True, nogil=True, cache=True)
 def _ssim_rows(m, c1, c2, eps, row_sums):
     """Per row, the sum of the SSIM map over its pixels and channels (in float64)."""
@@ -118,11 +130,7 @@ def _ssim_rows(m, c1, c2, eps, row_sums):
     for i in prange(h):
         acc = 0.0
         for t in range(n):
-            m1, m2 = m[0, i, t], m[1, i, t]
-            a = 2 * m1 * m2 + c1
-            b = 2 * (m[4, i, t] - m1 * m2) + c2
-            cc = m1 * m1 + m2 * m2 + c1
-            d = (m[2, i, t] - m1 * m1) + (m[3, i, t] - m2 * m2) + c2
+            _, _, a, b, cc, d = _terms(m, i, t, c1, c2)
             acc += (a * b) / (cc * d + eps)
         row_sums[i] = acc
 
@@ -138,11 +146,7 @@ def _grad(x, y, m, w, ch, c1, c2, eps, scale, grad):
     parts = np.empty((3, h, n), x.dtype)
     for i in prange(h):
         for t in range(n):
-            m1, m2 = m[0, i, t], m[1, i, t]
-            a = 2 * m1 * m2 + c1
-            b = 2 * (m[4, i, t] - m1 * m2) + c2
-            cc = m1 * m1 + m2 * m2 + c1
-            d = (m[2, i, t] - m1 * m1) + (m[3, i, t] - m2 * m2) + c2
+            m1, m2, a, b, cc, d = _terms(m, i, t, c1, c2)
             inv = 1.0 / (cc * d + eps)
             q = a * b * inv * inv
             parts[0, i, t] = scale * (2 * m2 * (b - a) * inv - q * 2 * m1 * (d - cc))  # d / d blur(x)

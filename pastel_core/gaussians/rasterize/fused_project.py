@@ -242,16 +242,14 @@ def _backward_chunk(means, quats, scales, rot, trans, kp, width, height, eps2d, 
                 g_trans[chunk, c, i] += g_mc[i]
         for i in range(3):
             g_means[n, i] = g_mean[i]
-        # cov = M M^T, M = R diag(s): dL/dM = 2 G M (G symmetrised)
+        # cov = M M^T, M = R diag(s): dL/dM = (G + G^T) M, then dL/dR = dL/dM diag(s), dL/ds_k = sum_i dL/dM_ik R_ik
+        g_scales[n, :] = 0
         for i in range(3):
             for k in range(3):
-                acc = 0.0
+                g_m = 0.0
                 for p in range(3):
-                    acc += (g_cov[3 * i + p] + g_cov[3 * p + i]) * m[3 * p + k]
-                g_m = acc
+                    g_m += (g_cov[3 * i + p] + g_cov[3 * p + i]) * m[3 * p + k]
                 g_r[3 * i + k] = g_m * scales[n, k]
-                if i == 0:
-                    g_scales[n, k] = 0.0
                 g_scales[n, k] += g_m * r[3 * i + k]
         # R of the normalised quaternion (w, x, y, z), then the normalisation
         w, x, y, z = quats[n, 0] / norm, quats[n, 1] / norm, quats[n, 2] / norm, quats[n, 3] / norm

@@ -67,7 +67,8 @@ def _render(params, compositor, width=29, height=21, cams=None, **kw):
 
 @pytest.mark.parametrize(("tile", "chunk", "budget", "fused"),
                          [(8, 64, 1 << 19, False), (16, 5, 1 << 12, False), (4, 1, 64, False), (8, 3, 1, False),
-                          (8, 64, 1 << 19, True), (16, 64, 1 << 19, True), (4, 64, 1 << 19, True)])
+                          (8, 64, 1 << 19, True), (16, 64, 1 << 19, True), (4, 64, 1 << 19, True),
+                          (5, 64, 1 << 19, True)])
 def test_tiles_equal_the_dense_reference(tile, chunk, budget, fused):
     params = _scene()
     dense = _render(params, composite_dense)

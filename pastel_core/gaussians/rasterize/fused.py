@@ -138,13 +138,55 @@ def bin_pairs(order, means2d, radii, tile, tiles_x, tiles_y, width, height):
     return start, gaussian
 
 
-@njit(inline="always", nogil=True)
+@njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
-def _sigma(conic, c, g, dx, dy, half):
-    return (conic[c, g, 0] * dx * dx + conic[c, g, 2] * dy * dy) * half + conic[c, g, 1] * dx * dy
+def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width, height,
+                  consts, out, t_final, last, px, py, trans, alive, weight, acc, after_last):
+    """Tile ``i`` of ``composite_forward``; the rest are its scratch arrays (one tile's pixels)."""
+    num_pix, num_feat = out.shape[1], out.shape[2]
+    t_stop, zero, one, half = consts[4], consts[5], consts[6], consts[7]
+    s, e = start[i], start[i + 1]
+    cam = i // per_image
+    ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
+    for p in range(num_pix):
+        px[p], py[p] = ox + p % tile, oy + p // tile
+        inside = px[p] < width and py[p] < height
+        alive[p] = one if inside else zero
+        trans[p] = one if inside else zero
+        after_last[p] = s
+    acc[:, :] = zero
+    for k in range(s, e):
+        g = gaussian[k]
+        after = np.int32(k + 1)
+        mx, my, log_o = means2d[cam, g, 0], means2d[cam, g, 1], log_opacity[g]
+        ha, cb, hc = conics[cam, g, 0] * half, conics[cam, g, 1], conics[cam, g, 2] * half
+        for p in range(num_pix):
+            dx, dy = px[p] - mx, py[p] - my
+            a = _alpha(log_o - (ha * dx * dx + hc * dy * dy + cb * dx * dy), consts)
+            t_next = trans[p] * (one - a)
+            take = alive[p] > zero and t_next > t_stop
+            weight[p] = a * trans[p] if take else zero
+            alive[p] = one if take else zero
+            trans[p] = t_next if take else trans[p]
+            after_last[p] = after if take else after_last[p]
+        for c in range(num_feat):
+            fc = feat[cam, g, c]
+            for p in range(num_pix):
+                acc[c, p] += weight[p] * fc
+        if (k - s) % _ALIVE_CHECK == _ALIVE_CHECK - 1:
+            any_alive = zero
+            for p in range(num_pix):
+                any_alive += alive[p]
+            if any_alive == zero:
+                break
+    for p in range(num_pix):
+        t_final[i, p] = trans[p]
+        last[i, p] = after_last[p]
+        for c in range(num_feat):
+            out[i, p, c] = acc[c, p]
 
 
-@njit(parallel=True, nogil=True, cache=True, fastmath=_FAST)
+@njit(parallel=True, nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width, height,
                       consts, out, t_final, last):
@@ -153,52 +195,117 @@ def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile,
     composited) for the backward."""
     num_tiles, num_pix, num_feat = out.shape
     dtype = means2d.dtype
-    t_stop, zero, one, half = consts[4], consts[5], consts[6], consts[7]
     for i in prange(num_tiles):
-        s, e = start[i], start[i + 1]
-        cam = i // per_image
-        ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
-        px = np.empty(num_pix, dtype)
-        py = np.empty(num_pix, dtype)
-        trans = np.empty(num_pix, dtype)
-        alive = np.empty(num_pix, dtype)  # 1 until the pixel stops (a float: lanes as wide as the others)
-        weight = np.empty(num_pix, dtype)
-        for p in range(num_pix):
-            px[p], py[p] = ox + p % tile, oy + p // tile
-            inside = px[p] < width and py[p] < height
-            alive[p] = one if inside else zero
-            trans[p] = one if inside else zero
-            last[i, p] = s
-        acc = np.zeros((num_feat, num_pix), dtype)
-        for k in range(s, e):
-            g = gaussian[k]
-            after = np.int32(k + 1)
-            mx, my, log_o = means2d[cam, g, 0], means2d[cam, g, 1], log_opacity[g]
-            for p in range(num_pix):
-                a = _alpha(log_o - _sigma(conics, cam, g, px[p] - mx, py[p] - my, half), consts)
-                t_next = trans[p] * (one - a)
-                take = alive[p] > zero and t_next > t_stop
-                weight[p] = a * trans[p] if take else zero
-                alive[p] = one if take else zero
-                trans[p] = t_next if take else trans[p]
-                last[i, p] = after if take else last[i, p]
-            for c in range(num_feat):
-                fc = feat[cam, g, c]
-                for p in range(num_pix):
-                    acc[c, p] += weight[p] * fc
-            if (k - s) % _ALIVE_CHECK == _ALIVE_CHECK - 1:
-                any_alive = zero
-                for p in range(num_pix):
-                    any_alive += alive[p]
-                if any_alive == zero:
-                    break
-        for p in range(num_pix):
-            t_final[i, p] = trans[p]
-            for c in range(num_feat):
-                out[i, p, c] = acc[c, p]
+        _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width,
+                      height, consts, out, t_final, last, np.empty(num_pix, dtype), np.empty(num_pix, dtype),
+                      np.empty(num_pix, dtype), np.empty(num_pix, dtype), np.empty(num_pix, dtype),
+                      np.empty((num_feat, num_pix), dtype), np.empty(num_pix, np.int32))
 
 
-@njit(parallel=True, nogil=True, cache=True, fastmath=_FAST)
+@njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
+@no_type_check
+def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
+                   t_final, last, grad_out, pair_grad, px, py, trans, later, g_dot_f, grad_e, weight, composited, g,
+                   lanes):
+    """Tile ``i`` of ``composite_backward``. Scratch: per pixel (padded to ``4 q``, ``q = lanes.shape[1]``; the
+    padding composites nothing, so adds exact zeros) and ``lanes`` [6 + F - 1, q], the per-lane partial sums."""
+    num_pix, num_feat = grad_out.shape[1], grad_out.shape[2]
+    hi, zero, one, half = consts[2], consts[5], consts[6], consts[7]
+    s = start[i]
+    end = s
+    for p in range(num_pix):
+        end = max(end, last[i, p])
+    if end == s:
+        return
+    q = lanes.shape[1]
+    cam = i // per_image
+    ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
+    for p in range(4 * q):
+        inside = p < num_pix
+        px[p], py[p] = ox + p % tile, oy + p // tile
+        trans[p] = t_final[i, p] if inside else one
+        composited[p] = last[i, p] if inside else s
+        later[p] = zero
+        for c in range(num_feat):
+            g[c, p] = grad_out[i, p, c] if inside else zero
+    for k in range(end - 1, s - 1, -1):
+        n = gaussian[k]
+        k32 = np.int32(k)
+        mx, my, log_o = means2d[cam, n, 0], means2d[cam, n, 1], log_opacity[n]
+        ca, cb, cc = conics[cam, n, 0], conics[cam, n, 1], conics[cam, n, 2]
+        ha, hc = ca * half, cc * half
+        for p in range(4 * q):
+            g_dot_f[p] = zero
+        for c in range(num_feat):
+            fc = feat[cam, n, c]
+            for p in range(4 * q):
+                g_dot_f[p] += g[c, p] * fc
+        for p in range(4 * q):
+            dx, dy = px[p] - mx, py[p] - my
+            log_a = log_o - (ha * dx * dx + hc * dy * dy + cb * dx * dy)
+            a = _alpha(log_a, consts)  # evaluated everywhere, then masked: a conditional load would not vectorise
+            a = a if k32 < composited[p] else zero
+            one_minus = one - a
+            t_before = trans[p] / one_minus
+            w = a * t_before
+            # dL/dE = alpha dL/dalpha = w (g . f) - later alpha / (1 - alpha); none through the clamp
+            de = w * g_dot_f[p] - later[p] * a / one_minus
+            grad_e[p] = de if log_a < hi else zero
+            weight[p] = w
+            later[p] += w * g_dot_f[p]
+            trans[p] = t_before
+        # E = log o - (a dx^2 / 2 + c dy^2 / 2 + b dx dy), dx = pixel x - mean x. The sums over the pixels, in a
+        # fixed order that vectorises without reassociation: lane l adds pixels l, l + q, l + 2q, l + 3q
+        # elementwise, then the lanes are summed pairwise.
+        for l in range(q):
+            e0, e1, e2, e3 = grad_e[l], grad_e[l + q], grad_e[l + 2 * q], grad_e[l + 3 * q]
+            x0, x1, x2, x3 = px[l] - mx, px[l + q] - mx, px[l + 2 * q] - mx, px[l + 3 * q] - mx
+            y0, y1, y2, y3 = py[l] - my, py[l + q] - my, py[l + 2 * q] - my, py[l + 3 * q] - my
+            lanes[0, l] = (e0 + e1) + (e2 + e3)
+            lanes[1, l] = (e0 * x0 + e1 * x1) + (e2 * x2 + e3 * x3)
+            lanes[2, l] = (e0 * y0 + e1 * y1) + (e2 * y2 + e3 * y3)
+            lanes[3, l] = (e0 * x0 * x0 + e1 * x1 * x1) + (e2 * x2 * x2 + e3 * x3 * x3)
+            lanes[4, l] = (e0 * x0 * y0 + e1 * x1 * y1) + (e2 * x2 * y2 + e3 * x3 * y3)
+            lanes[5, l] = (e0 * y0 * y0 + e1 * y1 * y1) + (e2 * y2 * y2 + e3 * y3 * y3)
+        for c in range(num_feat - 1):
+            for l in range(q):
+                lanes[6 + c, l] = ((weight[l] * g[c, l] + weight[l + q] * g[c, l + q])
+                                   + (weight[l + 2 * q] * g[c, l + 2 * q] + weight[l + 3 * q] * g[c, l + 3 * q]))
+        _sum_lanes(lanes)
+        s_x, s_y = lanes[1, 0], lanes[2, 0]
+        pair_grad[k, 0] = ca * s_x + cb * s_y
+        pair_grad[k, 1] = cc * s_y + cb * s_x
+        pair_grad[k, 2] = -half * lanes[3, 0]
+        pair_grad[k, 3] = -lanes[4, 0]
+        pair_grad[k, 4] = -half * lanes[5, 0]
+        pair_grad[k, 5] = lanes[0, 0]
+        for c in range(num_feat - 1):
+            pair_grad[k, 6 + c] = lanes[6 + c, 0]
+
+
+@njit(nogil=True, cache=True, fastmath=_FAST)
+@no_type_check
+def _sum_lanes(lanes):
+    """Each row's sum into its column 0, pairwise in a fixed order (written out for 16 lanes, 8x8 tiles)."""
+    rows, q = lanes.shape
+    if q == 16:
+        for r in range(rows):
+            x = lanes[r]
+            lanes[r, 0] = ((((x[0] + x[8]) + (x[4] + x[12])) + ((x[2] + x[10]) + (x[6] + x[14])))
+                           + (((x[1] + x[9]) + (x[5] + x[13])) + ((x[3] + x[11]) + (x[7] + x[15]))))
+        return
+    h = q
+    while h > 1:
+        half = h // 2
+        for r in range(rows):
+            for l in range(half):
+                lanes[r, l] += lanes[r, l + half]
+            if h % 2:
+                lanes[r, 0] += lanes[r, h - 1]
+        h = half
+
+
+@njit(parallel=True, nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
                        t_final, last, grad_out, pair_grad):
@@ -206,73 +313,13 @@ def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile
     log opacity) and dL/df for the first F - 1 feature channels (the last, the ones, has none)."""
     num_tiles, num_pix, num_feat = grad_out.shape
     dtype = means2d.dtype
-    hi, zero, one, half = consts[2], consts[5], consts[6], consts[7]
+    q = (num_pix + 3) // 4
     for i in prange(num_tiles):
-        s = start[i]
-        end = s
-        for p in range(num_pix):
-            end = max(end, last[i, p])
-        if end == s:
-            continue
-        cam = i // per_image
-        ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
-        px = np.empty(num_pix, dtype)
-        py = np.empty(num_pix, dtype)
-        trans = np.empty(num_pix, dtype)
-        later = np.zeros(num_pix, dtype)  # sum over later composited Gaussians of w (g . f)
-        g_dot_f = np.empty(num_pix, dtype)
-        weight = np.empty(num_pix, dtype)
-        grad_e = np.empty(num_pix, dtype)
-        g = np.empty((num_feat, num_pix), dtype)
-        for p in range(num_pix):
-            px[p], py[p] = ox + p % tile, oy + p // tile
-            trans[p] = t_final[i, p]
-            for c in range(num_feat):
-                g[c, p] = grad_out[i, p, c]
-        for k in range(end - 1, s - 1, -1):
-            n = gaussian[k]
-            k32 = np.int32(k)
-            mx, my, log_o = means2d[cam, n, 0], means2d[cam, n, 1], log_opacity[n]
-            ca, cb, cc = conics[cam, n, 0], conics[cam, n, 1], conics[cam, n, 2]
-            for p in range(num_pix):
-                g_dot_f[p] = zero
-            for c in range(num_feat):
-                fc = feat[cam, n, c]
-                for p in range(num_pix):
-                    g_dot_f[p] += g[c, p] * fc
-            for p in range(num_pix):
-                log_a = log_o - _sigma(conics, cam, n, px[p] - mx, py[p] - my, half)
-                a = _alpha(log_a, consts) if k32 < last[i, p] else zero  # 0: not composited
-                one_minus = one - a
-                t_before = trans[p] / one_minus
-                w = a * t_before
-                # dL/dE = alpha dL/dalpha = w (g . f) - later alpha / (1 - alpha); none through the clamp
-                de = w * g_dot_f[p] - later[p] * a / one_minus
-                grad_e[p] = de if log_a < hi else zero
-                weight[p] = w
-                later[p] += w * g_dot_f[p]
-                trans[p] = t_before
-            # E = log o - (a dx^2 / 2 + c dy^2 / 2 + b dx dy), dx = pixel x - mean x
-            s_e = s_x = s_y = s_xx = s_xy = s_yy = zero
-            for p in range(num_pix):
-                de, dx, dy = grad_e[p], px[p] - mx, py[p] - my
-                s_e += de
-                s_x += de * dx
-                s_y += de * dy
-                s_xx += de * dx * dx
-                s_xy += de * dx * dy
-                s_yy += de * dy * dy
-            pair_grad[k, 0] = ca * s_x + cb * s_y
-            pair_grad[k, 1] = cc * s_y + cb * s_x
-            pair_grad[k, 2] = -half * s_xx
-            pair_grad[k, 3] = -s_xy
-            pair_grad[k, 4] = -half * s_yy
-            pair_grad[k, 5] = s_e
-            for c in range(num_feat - 1):
-                total = zero
-                for p in range(num_pix):
-                    total += weight[p] * g[c, p]
-                pair_grad[k, 6 + c] = total
+        _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
+                       t_final, last, grad_out, pair_grad, np.empty(4 * q, dtype), np.empty(4 * q, dtype),
+                       np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, dtype),
+                       np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, np.int32),
+                       np.empty((num_feat, 4 * q), dtype), np.empty((5 + num_feat, q), dtype))
 
 
 @njit(nogil=True, cache=True)

@@ -100,41 +100,98 @@ def _alpha(log_a, consts):
     return a if log_a >= lo else zero
 
 
-@njit(nogil=True, cache=True)
+@njit(inline="always", nogil=True)
 @no_type_check
-def bin_pairs(order, means2d, radii, tile, tiles_x, tiles_y, width, height):
+def _edge_min(a, b, c, inv_c, fixed, lo, hi):
+    """min over t in [lo, hi] of a fixed^2 / 2 + b fixed t + c t^2 / 2 (c > 0, inv_c = 1 / c)."""
+    t = min(max(-b * fixed * inv_c, lo), hi)
+    return 0.5 * a * fixed * fixed + b * fixed * t + 0.5 * c * t * t
+
+
+@njit(inline="always", nogil=True)
+@no_type_check
+def _reaches(mx, my, a, b, c, inv_a, inv_c, reach, x0, x1, y0, y1):
+    """Whether the Gaussian's exponent ``(a dx^2 + c dy^2) / 2 + b dx dy`` comes within ``reach`` anywhere on the
+    rectangle [x0, x1] x [y0, y1] of pixel centres (float64; the minimum of a convex quadratic: 0 inside, else
+    on an edge). No pixel of a tile it does not reach has alpha >= 1/255."""
+    if not (a > 0.0 and c > 0.0):
+        return True  # not positive definite (or NaN): keep the pair, as the bounding box alone would
+    if x0 <= mx <= x1 and y0 <= my <= y1:
+        return True
+    dx0, dx1, dy0, dy1 = x0 - mx, x1 - mx, y0 - my, y1 - my
+    low = min(_edge_min(a, b, c, inv_c, dx0, dy0, dy1), _edge_min(a, b, c, inv_c, dx1, dy0, dy1))
+    low = min(low, _edge_min(c, b, a, inv_a, dy0, dx0, dx1), _edge_min(c, b, a, inv_a, dy1, dx0, dx1))
+    return low <= reach
+
+
+@njit(nogil=True, cache=True, error_model="numpy")
+@no_type_check
+def _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height, lo, hi, counts,
+               fill, gaussian):
+    """Entries ``lo:hi`` of the flattened ``order``: counts their pairs into ``counts`` (when ``fill`` is empty)
+    or writes them at ``fill`` (advancing it)."""
+    num_order = order.shape[1]
+    per_image = tiles_x * tiles_y
+    writing = len(fill) > 0
+    for f in range(lo, hi):
+        cam, j = f // num_order, f % num_order
+        g = order[cam, j]
+        if g < 0:
+            continue
+        mx, my = np.float64(means2d[cam, g, 0]), np.float64(means2d[cam, g, 1])
+        x0 = max(math.ceil(mx - radii[cam, g, 0]), 0.0)
+        y0 = max(math.ceil(my - radii[cam, g, 1]), 0.0)
+        x1 = min(math.floor(mx + radii[cam, g, 0]), width - 1.0)
+        y1 = min(math.floor(my + radii[cam, g, 1]), height - 1.0)
+        if x1 < x0 or y1 < y0:
+            continue
+        a, b, c = np.float64(conics[cam, g, 0]), np.float64(conics[cam, g, 1]), np.float64(conics[cam, g, 2])
+        inv_a, inv_c = 1.0 / a, 1.0 / c
+        # alpha >= 1/255 needs exponent <= log(255 o); the margin covers the kernels' float32 rounding
+        reach = np.float64(log_opacity[g]) - LOG_ALPHA_MIN
+        reach += 1e-3 + 1e-4 * abs(reach)
+        for ty in range(int(y0) // tile, int(y1) // tile + 1):
+            for tx in range(int(x0) // tile, int(x1) // tile + 1):
+                if not _reaches(mx, my, a, b, c, inv_a, inv_c, reach, tx * tile, tx * tile + tile - 1.0, ty * tile,
+                                ty * tile + tile - 1.0):
+                    continue
+                t = cam * per_image + ty * tiles_x + tx
+                if writing:
+                    gaussian[fill[t]] = g
+                    fill[t] += 1
+                else:
+                    counts[t] += 1
+
+
+@njit(parallel=True, nogil=True, cache=True)
+@no_type_check
+def bin_pairs(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height, chunks):
     """(start [tiles + 1], gaussian [pairs]): each tile's Gaussians front to back, tiles of camera ``c`` from
     ``c tiles_x tiles_y``. ``order[c]``: camera c's visible Gaussians front to back, -1 after the last one.
-    A Gaussian covers the tiles of the pixels ``ceil(mean - r) .. floor(mean + r)`` (clamped to the image)."""
+    A Gaussian covers the tiles of the pixels ``ceil(mean - r) .. floor(mean + r)`` (clamped to the image) that
+    its ellipse at alpha = 1/255 reaches (the others would composite nothing). Parallel over chunks of
+    ``order`` (one per thread); each tile's list is in ``order``'s order whatever the chunks."""
     num_cams, num_order = order.shape
-    per_image = tiles_x * tiles_y
-    counts = np.zeros(num_cams * per_image + 1, np.int64)
-    for pass_ in range(2):
-        if pass_ == 1:
-            start = np.zeros(num_cams * per_image + 1, np.int64)
-            for t in range(num_cams * per_image):
-                start[t + 1] = start[t] + counts[t]
-            fill = start[:-1].copy()
-            gaussian = np.empty(start[-1], np.int64)
-        for c in range(num_cams):
-            for j in range(num_order):
-                g = order[c, j]
-                if g < 0:
-                    break
-                x0 = max(math.ceil(means2d[c, g, 0] - radii[c, g, 0]), 0.0)
-                y0 = max(math.ceil(means2d[c, g, 1] - radii[c, g, 1]), 0.0)
-                x1 = min(math.floor(means2d[c, g, 0] + radii[c, g, 0]), width - 1.0)
-                y1 = min(math.floor(means2d[c, g, 1] + radii[c, g, 1]), height - 1.0)
-                if x1 < x0 or y1 < y0:
-                    continue
-                for ty in range(int(y0) // tile, int(y1) // tile + 1):
-                    for tx in range(int(x0) // tile, int(x1) // tile + 1):
-                        t = c * per_image + ty * tiles_x + tx
-                        if pass_ == 0:
-                            counts[t] += 1
-                        else:
-                            gaussian[fill[t]] = g
-                            fill[t] += 1
+    num_tiles = num_cams * tiles_x * tiles_y
+    total = num_cams * num_order
+    chunks = max(1, min(chunks, total))
+    counts = np.zeros((chunks, num_tiles), np.int64)
+    none = np.empty(0, np.int64)
+    for k in prange(chunks):
+        _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height,
+                   k * total // chunks, (k + 1) * total // chunks, counts[k], none, none)
+    start = np.zeros(num_tiles + 1, np.int64)
+    fill = np.empty((chunks, num_tiles), np.int64)
+    for t in range(num_tiles):
+        at = start[t]
+        for k in range(chunks):
+            fill[k, t] = at
+            at += counts[k, t]
+        start[t + 1] = at
+    gaussian = np.empty(start[-1], np.int64)
+    for k in prange(chunks):
+        _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height,
+                   k * total // chunks, (k + 1) * total // chunks, counts[k], fill[k], gaussian)
     return start, gaussian
 
 

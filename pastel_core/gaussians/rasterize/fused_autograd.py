@@ -4,6 +4,7 @@ Gaussian: opacity, colour), its output the composited sums per pixel, and
 its backward hands their gradients to autograd, which carries them on
 through the projection to every Gaussian parameter and the camera."""
 
+import numba
 import numpy as np
 import torch
 from torch import Tensor
@@ -33,8 +34,9 @@ class _Fused(torch.autograd.Function):
         arrays = {"means2d": _numpy(means2d), "conics": _numpy(conics), "log_opacity": np.log(_numpy(opacities)),
                   "feat": _numpy(feat)}
         dtype = arrays["means2d"].dtype
-        start, gaussian = fused.bin_pairs(order.numpy(), arrays["means2d"], _numpy(radii.to(means2d.dtype)), tile,
-                                          tiles_x, tiles_y, width, height)
+        start, gaussian = fused.bin_pairs(order.numpy(), arrays["means2d"], _numpy(radii.to(means2d.dtype)),
+                                          arrays["conics"], arrays["log_opacity"], tile, tiles_x, tiles_y, width,
+                                          height, numba.get_num_threads())
         consts = fused.constants(dtype)
         num_tiles, num_pix = num_cams * tiles_x * tiles_y, tile * tile
         out = np.empty((num_tiles, num_pix, feat.shape[-1]), dtype)

@@ -1,0 +1,120 @@
+"""The fused backend's binning (``fused.bin_pairs``): with nothing culled it is
+the reference binning of ``tiles.bin_tiles``; a pair it culls (the tile lies
+outside the Gaussian's ellipse at alpha = 1/255) has no pixel of alpha >=
+1/255, brute force in float64; culling changes no bit of the images or of
+the gradients; the lists do not depend on the number of chunks."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pastel_core.gaussians.rasterize import fused
+from pastel_core.gaussians.rasterize.project import covariance, project_gaussians
+from pastel_core.gaussians.rasterize.tiles import bin_tiles
+from tests.gaussians.test_composite import _cameras, _intrinsics, _scene
+
+TILE, WIDTH, HEIGHT = 8, 52, 37  # not multiples of the tile
+
+
+@pytest.fixture(scope="module")
+def projected():
+    """Two cameras' projection of a scene with anisotropic and faint Gaussians, as the fused backend's
+    arrays (float32), and the reference binning."""
+    means, quats, log_scales, logits, colours = (p.float() for p in _scene(n=300, seed=3))
+    log_scales = log_scales + torch.tensor([0.8, -0.6, 0.0])  # elongated ellipses, whose boxes hold empty tiles
+    opacities = torch.sigmoid(logits)
+    cams = _cameras(torch.float32)
+    K = _intrinsics(WIDTH, HEIGHT, torch.float32).expand(len(cams), 3, 3)
+    proj = project_gaussians(means, covariance(quats, log_scales.exp()), opacities, cams, K, WIDTH, HEIGHT)
+    order = torch.full(proj.depths.shape, -1, dtype=torch.int64)
+    for cam in range(len(cams)):
+        ids = torch.nonzero(proj.visible[cam])[:, 0]
+        ids = ids[torch.argsort(proj.depths[cam, ids], stable=True)]
+        order[cam, :len(ids)] = ids
+    feat = torch.cat([colours[None].expand(len(cams), -1, -1), proj.depths[..., None],
+                      torch.ones(*proj.depths.shape, 1)], -1)
+    arrays = {"order": order.numpy(), "means2d": proj.means2d.detach().numpy(),
+              "radii": proj.radii.float().numpy(), "conics": proj.conics.detach().numpy(),
+              "log_opacity": np.log(opacities.detach().numpy()), "feat": feat.detach().contiguous().numpy()}
+    return arrays, bin_tiles(proj, WIDTH, HEIGHT, TILE)
+
+
+def _bin(arrays, log_opacity=None, chunks=2):
+    tiles_x, tiles_y = math.ceil(WIDTH / TILE), math.ceil(HEIGHT / TILE)
+    log_opacity = arrays["log_opacity"] if log_opacity is None else log_opacity
+    return fused.bin_pairs(arrays["order"], arrays["means2d"], arrays["radii"], arrays["conics"], log_opacity, TILE,
+                           tiles_x, tiles_y, WIDTH, HEIGHT, chunks)
+
+
+def _uncull(arrays):
+    return np.full_like(arrays["log_opacity"], np.inf)  # no ellipse ends: the bounding boxes alone
+
+
+def test_with_nothing_culled_it_is_the_reference_binning(projected):
+    arrays, reference = projected
+    start, gaussian = _bin(arrays, _uncull(arrays))
+    assert np.array_equal(np.repeat(np.arange(len(start) - 1), np.diff(start)), reference.tile.numpy())
+    assert np.array_equal(gaussian, reference.gaussian.numpy())
+
+
+def test_a_culled_pair_has_no_pixel_of_alpha_above_the_threshold(projected):
+    arrays, _ = projected
+    all_start, all_gaussian = _bin(arrays, _uncull(arrays))
+    start, gaussian = _bin(arrays)
+    tiles_x = math.ceil(WIDTH / TILE)
+    per_image = tiles_x * math.ceil(HEIGHT / TILE)
+    culled = 0
+    for t in range(len(start) - 1):
+        kept = set(gaussian[start[t]:start[t + 1]].tolist())
+        cam, ox, oy = t // per_image, (t % per_image) % tiles_x * TILE, (t % per_image) // tiles_x * TILE
+        ys, xs = np.mgrid[oy:oy + TILE, ox:ox + TILE].astype(np.float64)
+        for g in all_gaussian[all_start[t]:all_start[t + 1]]:
+            if g in kept:
+                continue
+            culled += 1
+            a, b, c = arrays["conics"][cam, g].astype(np.float64)
+            dx, dy = xs - arrays["means2d"][cam, g, 0], ys - arrays["means2d"][cam, g, 1]
+            log_alpha = arrays["log_opacity"][g] - (0.5 * a * dx * dx + 0.5 * c * dy * dy + b * dx * dy)
+            assert log_alpha.max() < math.log(1 / 255)
+    assert culled > 0.05 * len(all_gaussian)  # the scene does exercise the culling
+
+
+def _composite(arrays, start, gaussian):
+    """Image sums and the Gaussians' gradients (of a fixed linear loss) from the fused kernels."""
+    num_cams, num = arrays["means2d"].shape[:2]
+    tiles_x, tiles_y = math.ceil(WIDTH / TILE), math.ceil(HEIGHT / TILE)
+    per_image = tiles_x * tiles_y
+    num_tiles, num_feat = num_cams * per_image, arrays["feat"].shape[-1]
+    consts = fused.constants(np.dtype(np.float32))
+    out = np.empty((num_tiles, TILE * TILE, num_feat), np.float32)
+    t_final = np.empty((num_tiles, TILE * TILE), np.float32)
+    last = np.empty((num_tiles, TILE * TILE), np.int32)
+    common = (arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start, gaussian, TILE,
+              tiles_x, per_image)
+    fused.composite_forward(*common, WIDTH, HEIGHT, consts, out, t_final, last)
+    grad_out = np.random.default_rng(0).standard_normal(out.shape).astype(np.float32)
+    pair_grad = np.zeros((len(gaussian), 5 + num_feat), np.float32)
+    fused.composite_backward(*common, consts, t_final, last, grad_out, pair_grad)
+    grads = (np.zeros((num_cams, num, 2), np.float32), np.zeros((num_cams, num, 3), np.float32),
+             np.zeros(num, np.float32), np.zeros((num_cams, num, num_feat - 1), np.float32))
+    fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)
+    return out, t_final, grads
+
+
+def test_culling_changes_no_bit_of_the_images_or_the_gradients(projected):
+    arrays, _ = projected
+    culled = _composite(arrays, *_bin(arrays))
+    boxes = _composite(arrays, *_bin(arrays, _uncull(arrays)))
+    assert np.array_equal(culled[0], boxes[0]) and np.array_equal(culled[1], boxes[1])
+    for mine, theirs in zip(culled[2], boxes[2]):
+        assert np.array_equal(mine, theirs)
+
+
+def test_the_lists_do_not_depend_on_the_number_of_chunks(projected):
+    arrays, _ = projected
+    start, gaussian = _bin(arrays, chunks=1)
+    for chunks in (2, 3, 7, 10_000):
+        other_start, other_gaussian = _bin(arrays, chunks=chunks)
+        assert np.array_equal(start, other_start) and np.array_equal(gaussian, other_gaussian)

@@ -69,7 +69,7 @@ def _exp_lanes(x):
             # Cody-Waite: x = n ln2 + r with n = round(x / ln2) in [-10, 0] and |r| <= ln2 / 2, ln2 split in
             # two so that r is exact; exp(r) by its degree-7 Taylor polynomial (5e-9 relative there); 2^n by
             # four selects (no integer bit tricks, which would stop vectorisation). About 1 ulp.
-            n = np.float32(math.floor(x * np.float32(1.4426950408889634) + np.float32(0.5)))
+            n = np.floor(x * np.float32(1.4426950408889634) + np.float32(0.5))
             r = (x - n * np.float32(0.693145751953125)) - n * np.float32(1.428606765330187e-06)
             p = np.float32(1.0 / 5040.0)
             p = p * r + np.float32(1.0 / 720.0)
@@ -124,43 +124,66 @@ def _reaches(mx, my, a, b, c, inv_a, inv_c, reach, x0, x1, y0, y1):
     return low <= reach
 
 
+@njit(inline="always", nogil=True)
+@no_type_check
+def _tile_box(means2d, radii, cam, g, tile, width, height):
+    """The tiles (tx0, tx1, ty0, ty1), inclusive, of the pixels ``ceil(mean - r) .. floor(mean + r)`` (clamped
+    to the image); empty (tx1 < tx0) when the box misses the image."""
+    x0 = max(math.ceil(means2d[cam, g, 0] - radii[cam, g, 0]), 0.0)
+    y0 = max(math.ceil(means2d[cam, g, 1] - radii[cam, g, 1]), 0.0)
+    x1 = min(math.floor(means2d[cam, g, 0] + radii[cam, g, 0]), width - 1.0)
+    y1 = min(math.floor(means2d[cam, g, 1] + radii[cam, g, 1]), height - 1.0)
+    if x1 < x0 or y1 < y0:
+        return 0, -1, 0, -1
+    return int(x0) // tile, int(x1) // tile, int(y0) // tile, int(y1) // tile
+
+
+@njit(nogil=True, cache=True, error_model="numpy")
+@no_type_check
+def _box_pairs(order, means2d, radii, tile, width, height, lo, hi):
+    """How many tiles the boxes of the entries ``lo:hi`` of the flattened ``order`` cover (a bound)."""
+    num_order = order.shape[1]
+    total = 0
+    for f in range(lo, hi):
+        cam, j = f // num_order, f % num_order
+        g = order[cam, j]
+        if g >= 0:
+            tx0, tx1, ty0, ty1 = _tile_box(means2d, radii, cam, g, tile, width, height)
+            total += max(tx1 - tx0 + 1, 0) * max(ty1 - ty0 + 1, 0)
+    return total
+
+
 @njit(nogil=True, cache=True, error_model="numpy")
 @no_type_check
 def _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height, lo, hi, counts,
-               fill, gaussian):
-    """Entries ``lo:hi`` of the flattened ``order``: counts their pairs into ``counts`` (when ``fill`` is empty)
-    or writes them at ``fill`` (advancing it)."""
+               pair_tile, pair_gaussian):
+    """The pairs of the entries ``lo:hi`` of the flattened ``order``, in order, into ``pair_tile`` and
+    ``pair_gaussian``; ``counts[t]`` counts tile t's. Returns how many."""
     num_order = order.shape[1]
     per_image = tiles_x * tiles_y
-    writing = len(fill) > 0
+    n = 0
     for f in range(lo, hi):
         cam, j = f // num_order, f % num_order
         g = order[cam, j]
         if g < 0:
             continue
+        tx0, tx1, ty0, ty1 = _tile_box(means2d, radii, cam, g, tile, width, height)
         mx, my = np.float64(means2d[cam, g, 0]), np.float64(means2d[cam, g, 1])
-        x0 = max(math.ceil(mx - radii[cam, g, 0]), 0.0)
-        y0 = max(math.ceil(my - radii[cam, g, 1]), 0.0)
-        x1 = min(math.floor(mx + radii[cam, g, 0]), width - 1.0)
-        y1 = min(math.floor(my + radii[cam, g, 1]), height - 1.0)
-        if x1 < x0 or y1 < y0:
-            continue
         a, b, c = np.float64(conics[cam, g, 0]), np.float64(conics[cam, g, 1]), np.float64(conics[cam, g, 2])
         inv_a, inv_c = 1.0 / a, 1.0 / c
         # alpha >= 1/255 needs exponent <= log(255 o); the margin covers the kernels' float32 rounding
         reach = np.float64(log_opacity[g]) - LOG_ALPHA_MIN
         reach += 1e-3 + 1e-4 * abs(reach)
-        for ty in range(int(y0) // tile, int(y1) // tile + 1):
-            for tx in range(int(x0) // tile, int(x1) // tile + 1):
-                if not _reaches(mx, my, a, b, c, inv_a, inv_c, reach, tx * tile, tx * tile + tile - 1.0, ty * tile,
-                                ty * tile + tile - 1.0):
-                    continue
-                t = cam * per_image + ty * tiles_x + tx
-                if writing:
-                    gaussian[fill[t]] = g
-                    fill[t] += 1
-                else:
+        for ty in range(ty0, ty1 + 1):
+            for tx in range(tx0, tx1 + 1):
+                if _reaches(mx, my, a, b, c, inv_a, inv_c, reach, tx * tile, tx * tile + tile - 1.0, ty * tile,
+                            ty * tile + tile - 1.0):
+                    t = cam * per_image + ty * tiles_x + tx
+                    pair_tile[n] = t
+                    pair_gaussian[n] = g
                     counts[t] += 1
+                    n += 1
+    return n
 
 
 @njit(parallel=True, nogil=True, cache=True)
@@ -170,16 +193,27 @@ def bin_pairs(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y
     ``c tiles_x tiles_y``. ``order[c]``: camera c's visible Gaussians front to back, -1 after the last one.
     A Gaussian covers the tiles of the pixels ``ceil(mean - r) .. floor(mean + r)`` (clamped to the image) that
     its ellipse at alpha = 1/255 reaches (the others would composite nothing). Parallel over chunks of
-    ``order`` (one per thread); each tile's list is in ``order``'s order whatever the chunks."""
+    ``order`` (one per thread): each lists its pairs, then writes them at its offsets in every tile, so that
+    each tile's list is in ``order``'s order whatever the chunks."""
     num_cams, num_order = order.shape
     num_tiles = num_cams * tiles_x * tiles_y
     total = num_cams * num_order
     chunks = max(1, min(chunks, total))
-    counts = np.zeros((chunks, num_tiles), np.int64)
-    none = np.empty(0, np.int64)
+    bound = np.empty(chunks + 1, np.int64)
+    bound[0] = 0
     for k in prange(chunks):
-        _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height,
-                   k * total // chunks, (k + 1) * total // chunks, counts[k], none, none)
+        bound[k + 1] = _box_pairs(order, means2d, radii, tile, width, height, k * total // chunks,
+                                  (k + 1) * total // chunks)
+    for k in range(chunks):
+        bound[k + 1] += bound[k]
+    pair_tile = np.empty(bound[-1], np.int64)
+    pair_gaussian = np.empty(bound[-1], np.int64)
+    found = np.empty(chunks, np.int64)
+    counts = np.zeros((chunks, num_tiles), np.int64)
+    for k in prange(chunks):
+        found[k] = _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height,
+                              k * total // chunks, (k + 1) * total // chunks, counts[k],
+                              pair_tile[bound[k]:bound[k + 1]], pair_gaussian[bound[k]:bound[k + 1]])
     start = np.zeros(num_tiles + 1, np.int64)
     fill = np.empty((chunks, num_tiles), np.int64)
     for t in range(num_tiles):
@@ -190,8 +224,10 @@ def bin_pairs(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y
         start[t + 1] = at
     gaussian = np.empty(start[-1], np.int64)
     for k in prange(chunks):
-        _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height,
-                   k * total // chunks, (k + 1) * total // chunks, counts[k], fill[k], gaussian)
+        for j in range(bound[k], bound[k] + found[k]):
+            t = pair_tile[j]
+            gaussian[fill[k, t]] = pair_gaussian[j]
+            fill[k, t] += 1
     return start, gaussian
 
 
@@ -272,6 +308,7 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
     end = s
     for p in range(num_pix):
         end = max(end, last[i, p])
+    pair_grad[end:start[i + 1]] = zero  # behind every pixel's stop: no gradient
     if end == s:
         return
     q = lanes.shape[1]
@@ -367,7 +404,8 @@ def _sum_lanes(lanes):
 def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
                        t_final, last, grad_out, pair_grad):
     """Per pair ``k``, from ``grad_out`` [tiles, P, F]: ``pair_grad[k]`` = dL/d(mean x, mean y, conic a, b, c,
-    log opacity) and dL/df for the first F - 1 feature channels (the last, the ones, has none)."""
+    log opacity) and dL/df for the first F - 1 feature channels (the last, the ones, has none); every row is
+    written (``pair_grad`` may come uninitialised)."""
     num_tiles, num_pix, num_feat = grad_out.shape
     dtype = means2d.dtype
     q = (num_pix + 3) // 4

@@ -61,7 +61,7 @@ class _Fused(torch.autograd.Function):
         grad_tiles = padded.reshape(num_cams, tiles_y, tile, tiles_x, tile, -1).transpose(2, 3)
         grad_tiles = _numpy(grad_tiles.reshape(num_cams * tiles_x * tiles_y, tile * tile, -1).to(opacities.dtype))
         num_feat = grad_tiles.shape[-1]
-        pair_grad = np.zeros((len(gaussian), 5 + num_feat), dtype)  # pairs after every pixel stopped get none
+        pair_grad = np.empty((len(gaussian), 5 + num_feat), dtype)
         fused.composite_backward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
                                  gaussian, tile, tiles_x, tiles_x * tiles_y, consts, t_final, last, grad_tiles,
                                  pair_grad)

@@ -1,5 +1,6 @@
-"""The fused backend's binning (``fused.bin_pairs``): with nothing culled it is
-the reference binning of ``tiles.bin_tiles``; a pair it culls (the tile lies
+"""The fused backend's work list (``fused_bins``): the radix depth order is a
+stable argsort; with nothing culled the binning is the reference binning of
+``tiles.bin_tiles``; a pair it culls (the tile lies
 outside the Gaussian's ellipse at alpha = 1/255) has no pixel of alpha >=
 1/255, brute force in float64; culling changes no bit of the images or of
 the gradients; the lists do not depend on the number of chunks."""
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from pastel_core.gaussians.rasterize import fused
+from pastel_core.gaussians.rasterize import fused, fused_bins
 from pastel_core.gaussians.rasterize.project import covariance, project_gaussians
 from pastel_core.gaussians.rasterize.tiles import bin_tiles
 from tests.gaussians.test_composite import _cameras, _intrinsics, _scene
@@ -28,24 +29,35 @@ def projected():
     cams = _cameras(torch.float32)
     K = _intrinsics(WIDTH, HEIGHT, torch.float32).expand(len(cams), 3, 3)
     proj = project_gaussians(means, covariance(quats, log_scales.exp()), opacities, cams, K, WIDTH, HEIGHT)
-    order = torch.full(proj.depths.shape, -1, dtype=torch.int64)
-    for cam in range(len(cams)):
-        ids = torch.nonzero(proj.visible[cam])[:, 0]
-        ids = ids[torch.argsort(proj.depths[cam, ids], stable=True)]
-        order[cam, :len(ids)] = ids
+    order = fused_bins.depth_order(proj.depths.detach().numpy(), proj.visible.numpy())
     feat = torch.cat([colours[None].expand(len(cams), -1, -1), proj.depths[..., None],
                       torch.ones(*proj.depths.shape, 1)], -1)
-    arrays = {"order": order.numpy(), "means2d": proj.means2d.detach().numpy(),
+    arrays = {"order": order, "means2d": proj.means2d.detach().numpy(),
               "radii": proj.radii.float().numpy(), "conics": proj.conics.detach().numpy(),
               "log_opacity": np.log(opacities.detach().numpy()), "feat": feat.detach().contiguous().numpy()}
     return arrays, bin_tiles(proj, WIDTH, HEIGHT, TILE)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_depth_order_is_a_stable_argsort_of_the_visible_gaussians(dtype):
+    rng = np.random.default_rng(1)
+    depths = rng.choice([-2.5, -0.0, 0.0, 0.7, 1e-30, 3.0, 1e30], size=(3, 500)) + rng.integers(0, 3, (3, 500))
+    depths[0, :40:2] = -0.0  # equal to 0.0 for a sort
+    depths[1] = rng.standard_normal(500) * 1e3  # all distinct, both signs
+    visible = rng.random((3, 500)) < 0.8
+    visible[2] = False  # a camera that sees nothing
+    order = fused_bins.depth_order(depths.astype(dtype), visible)
+    for cam in range(3):
+        ids = np.flatnonzero(visible[cam])
+        expected = ids[np.argsort(depths.astype(dtype)[cam, ids], kind="stable")]
+        assert np.array_equal(order[cam, :len(ids)], expected) and (order[cam, len(ids):] == -1).all()
+
+
 def _bin(arrays, log_opacity=None, chunks=2):
     tiles_x, tiles_y = math.ceil(WIDTH / TILE), math.ceil(HEIGHT / TILE)
     log_opacity = arrays["log_opacity"] if log_opacity is None else log_opacity
-    return fused.bin_pairs(arrays["order"], arrays["means2d"], arrays["radii"], arrays["conics"], log_opacity, TILE,
-                           tiles_x, tiles_y, WIDTH, HEIGHT, chunks)
+    return fused_bins.bin_pairs(arrays["order"], arrays["means2d"], arrays["radii"], arrays["conics"], log_opacity,
+                                TILE, tiles_x, tiles_y, WIDTH, HEIGHT, chunks)
 
 
 def _uncull(arrays):
@@ -108,7 +120,7 @@ def test_culling_changes_no_bit_of_the_images_or_the_gradients(projected):
     culled = _composite(arrays, *_bin(arrays))
     boxes = _composite(arrays, *_bin(arrays, _uncull(arrays)))
     assert np.array_equal(culled[0], boxes[0]) and np.array_equal(culled[1], boxes[1])
-    for mine, theirs in zip(culled[2], boxes[2]):
+    for mine, theirs in zip(culled[2], boxes[2], strict=True):
         assert np.array_equal(mine, theirs)
 
 

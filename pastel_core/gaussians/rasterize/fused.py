@@ -1,5 +1,5 @@
 """The fused CPU compositor (Numba) of the ``fused`` backend, the CPU default:
-binning, then forward and backward of every tile in one kernel each,
+after the binning (``fused_bins``), forward and backward of every tile in one kernel each,
 parallel over tiles (the ``torch`` backend's op-by-op compositor of
 ``composite.py`` stays as the reference and the CUDA path without gsplat).
 
@@ -98,137 +98,6 @@ def _alpha(log_a, consts):
     floor, lo, amax, zero = consts[0], consts[1], consts[3], consts[5]
     a = min(exp_lanes(max(min(log_a, zero), floor)), amax)
     return a if log_a >= lo else zero
-
-
-@njit(inline="always", nogil=True)
-@no_type_check
-def _edge_min(a, b, c, inv_c, fixed, lo, hi):
-    """min over t in [lo, hi] of a fixed^2 / 2 + b fixed t + c t^2 / 2 (c > 0, inv_c = 1 / c)."""
-    t = min(max(-b * fixed * inv_c, lo), hi)
-    return 0.5 * a * fixed * fixed + b * fixed * t + 0.5 * c * t * t
-
-
-@njit(inline="always", nogil=True)
-@no_type_check
-def _reaches(mx, my, a, b, c, inv_a, inv_c, reach, x0, x1, y0, y1):
-    """Whether the Gaussian's exponent ``(a dx^2 + c dy^2) / 2 + b dx dy`` comes within ``reach`` anywhere on the
-    rectangle [x0, x1] x [y0, y1] of pixel centres (float64; the minimum of a convex quadratic: 0 inside, else
-    on an edge). No pixel of a tile it does not reach has alpha >= 1/255."""
-    if not (a > 0.0 and c > 0.0):
-        return True  # not positive definite (or NaN): keep the pair, as the bounding box alone would
-    if x0 <= mx <= x1 and y0 <= my <= y1:
-        return True
-    dx0, dx1, dy0, dy1 = x0 - mx, x1 - mx, y0 - my, y1 - my
-    low = min(_edge_min(a, b, c, inv_c, dx0, dy0, dy1), _edge_min(a, b, c, inv_c, dx1, dy0, dy1))
-    low = min(low, _edge_min(c, b, a, inv_a, dy0, dx0, dx1), _edge_min(c, b, a, inv_a, dy1, dx0, dx1))
-    return low <= reach
-
-
-@njit(inline="always", nogil=True)
-@no_type_check
-def _tile_box(means2d, radii, cam, g, tile, width, height):
-    """The tiles (tx0, tx1, ty0, ty1), inclusive, of the pixels ``ceil(mean - r) .. floor(mean + r)`` (clamped
-    to the image); empty (tx1 < tx0) when the box misses the image."""
-    x0 = max(math.ceil(means2d[cam, g, 0] - radii[cam, g, 0]), 0.0)
-    y0 = max(math.ceil(means2d[cam, g, 1] - radii[cam, g, 1]), 0.0)
-    x1 = min(math.floor(means2d[cam, g, 0] + radii[cam, g, 0]), width - 1.0)
-    y1 = min(math.floor(means2d[cam, g, 1] + radii[cam, g, 1]), height - 1.0)
-    if x1 < x0 or y1 < y0:
-        return 0, -1, 0, -1
-    return int(x0) // tile, int(x1) // tile, int(y0) // tile, int(y1) // tile
-
-
-@njit(nogil=True, cache=True, error_model="numpy")
-@no_type_check
-def _box_pairs(order, means2d, radii, tile, width, height, lo, hi):
-    """How many tiles the boxes of the entries ``lo:hi`` of the flattened ``order`` cover (a bound)."""
-    num_order = order.shape[1]
-    total = 0
-    for f in range(lo, hi):
-        cam, j = f // num_order, f % num_order
-        g = order[cam, j]
-        if g >= 0:
-            tx0, tx1, ty0, ty1 = _tile_box(means2d, radii, cam, g, tile, width, height)
-            total += max(tx1 - tx0 + 1, 0) * max(ty1 - ty0 + 1, 0)
-    return total
-
-
-@njit(nogil=True, cache=True, error_model="numpy")
-@no_type_check
-def _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height, lo, hi, counts,
-               pair_tile, pair_gaussian):
-    """The pairs of the entries ``lo:hi`` of the flattened ``order``, in order, into ``pair_tile`` and
-    ``pair_gaussian``; ``counts[t]`` counts tile t's. Returns how many."""
-    num_order = order.shape[1]
-    per_image = tiles_x * tiles_y
-    n = 0
-    for f in range(lo, hi):
-        cam, j = f // num_order, f % num_order
-        g = order[cam, j]
-        if g < 0:
-            continue
-        tx0, tx1, ty0, ty1 = _tile_box(means2d, radii, cam, g, tile, width, height)
-        mx, my = np.float64(means2d[cam, g, 0]), np.float64(means2d[cam, g, 1])
-        a, b, c = np.float64(conics[cam, g, 0]), np.float64(conics[cam, g, 1]), np.float64(conics[cam, g, 2])
-        inv_a, inv_c = 1.0 / a, 1.0 / c
-        # alpha >= 1/255 needs exponent <= log(255 o); the margin covers the kernels' float32 rounding
-        reach = np.float64(log_opacity[g]) - LOG_ALPHA_MIN
-        reach += 1e-3 + 1e-4 * abs(reach)
-        for ty in range(ty0, ty1 + 1):
-            for tx in range(tx0, tx1 + 1):
-                if _reaches(mx, my, a, b, c, inv_a, inv_c, reach, tx * tile, tx * tile + tile - 1.0, ty * tile,
-                            ty * tile + tile - 1.0):
-                    t = cam * per_image + ty * tiles_x + tx
-                    pair_tile[n] = t
-                    pair_gaussian[n] = g
-                    counts[t] += 1
-                    n += 1
-    return n
-
-
-@njit(parallel=True, nogil=True, cache=True)
-@no_type_check
-def bin_pairs(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height, chunks):
-    """(start [tiles + 1], gaussian [pairs]): each tile's Gaussians front to back, tiles of camera ``c`` from
-    ``c tiles_x tiles_y``. ``order[c]``: camera c's visible Gaussians front to back, -1 after the last one.
-    A Gaussian covers the tiles of the pixels ``ceil(mean - r) .. floor(mean + r)`` (clamped to the image) that
-    its ellipse at alpha = 1/255 reaches (the others would composite nothing). Parallel over chunks of
-    ``order`` (one per thread): each lists its pairs, then writes them at its offsets in every tile, so that
-    each tile's list is in ``order``'s order whatever the chunks."""
-    num_cams, num_order = order.shape
-    num_tiles = num_cams * tiles_x * tiles_y
-    total = num_cams * num_order
-    chunks = max(1, min(chunks, total))
-    bound = np.empty(chunks + 1, np.int64)
-    bound[0] = 0
-    for k in prange(chunks):
-        bound[k + 1] = _box_pairs(order, means2d, radii, tile, width, height, k * total // chunks,
-                                  (k + 1) * total // chunks)
-    for k in range(chunks):
-        bound[k + 1] += bound[k]
-    pair_tile = np.empty(bound[-1], np.int64)
-    pair_gaussian = np.empty(bound[-1], np.int64)
-    found = np.empty(chunks, np.int64)
-    counts = np.zeros((chunks, num_tiles), np.int64)
-    for k in prange(chunks):
-        found[k] = _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_y, width, height,
-                              k * total // chunks, (k + 1) * total // chunks, counts[k],
-                              pair_tile[bound[k]:bound[k + 1]], pair_gaussian[bound[k]:bound[k + 1]])
-    start = np.zeros(num_tiles + 1, np.int64)
-    fill = np.empty((chunks, num_tiles), np.int64)
-    for t in range(num_tiles):
-        at = start[t]
-        for k in range(chunks):
-            fill[k, t] = at
-            at += counts[k, t]
-        start[t + 1] = at
-    gaussian = np.empty(start[-1], np.int64)
-    for k in prange(chunks):
-        for j in range(bound[k], bound[k] + found[k]):
-            t = pair_tile[j]
-            gaussian[fill[k, t]] = pair_gaussian[j]
-            fill[k, t] += 1
-    return start, gaussian
 
 
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
@@ -349,22 +218,22 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
             later[p] += w * g_dot_f[p]
             trans[p] = t_before
         # E = log o - (a dx^2 / 2 + c dy^2 / 2 + b dx dy), dx = pixel x - mean x. The sums over the pixels, in a
-        # fixed order that vectorises without reassociation: lane l adds pixels l, l + q, l + 2q, l + 3q
+        # fixed order that vectorises without reassociation: lane j adds pixels j, j + q, j + 2q, j + 3q
         # elementwise, then the lanes are summed pairwise.
-        for l in range(q):
-            e0, e1, e2, e3 = grad_e[l], grad_e[l + q], grad_e[l + 2 * q], grad_e[l + 3 * q]
-            x0, x1, x2, x3 = px[l] - mx, px[l + q] - mx, px[l + 2 * q] - mx, px[l + 3 * q] - mx
-            y0, y1, y2, y3 = py[l] - my, py[l + q] - my, py[l + 2 * q] - my, py[l + 3 * q] - my
-            lanes[0, l] = (e0 + e1) + (e2 + e3)
-            lanes[1, l] = (e0 * x0 + e1 * x1) + (e2 * x2 + e3 * x3)
-            lanes[2, l] = (e0 * y0 + e1 * y1) + (e2 * y2 + e3 * y3)
-            lanes[3, l] = (e0 * x0 * x0 + e1 * x1 * x1) + (e2 * x2 * x2 + e3 * x3 * x3)
-            lanes[4, l] = (e0 * x0 * y0 + e1 * x1 * y1) + (e2 * x2 * y2 + e3 * x3 * y3)
-            lanes[5, l] = (e0 * y0 * y0 + e1 * y1 * y1) + (e2 * y2 * y2 + e3 * y3 * y3)
+        for j in range(q):
+            e0, e1, e2, e3 = grad_e[j], grad_e[j + q], grad_e[j + 2 * q], grad_e[j + 3 * q]
+            x0, x1, x2, x3 = px[j] - mx, px[j + q] - mx, px[j + 2 * q] - mx, px[j + 3 * q] - mx
+            y0, y1, y2, y3 = py[j] - my, py[j + q] - my, py[j + 2 * q] - my, py[j + 3 * q] - my
+            lanes[0, j] = (e0 + e1) + (e2 + e3)
+            lanes[1, j] = (e0 * x0 + e1 * x1) + (e2 * x2 + e3 * x3)
+            lanes[2, j] = (e0 * y0 + e1 * y1) + (e2 * y2 + e3 * y3)
+            lanes[3, j] = (e0 * x0 * x0 + e1 * x1 * x1) + (e2 * x2 * x2 + e3 * x3 * x3)
+            lanes[4, j] = (e0 * x0 * y0 + e1 * x1 * y1) + (e2 * x2 * y2 + e3 * x3 * y3)
+            lanes[5, j] = (e0 * y0 * y0 + e1 * y1 * y1) + (e2 * y2 * y2 + e3 * y3 * y3)
         for c in range(num_feat - 1):
-            for l in range(q):
-                lanes[6 + c, l] = ((weight[l] * g[c, l] + weight[l + q] * g[c, l + q])
-                                   + (weight[l + 2 * q] * g[c, l + 2 * q] + weight[l + 3 * q] * g[c, l + 3 * q]))
+            for j in range(q):
+                lanes[6 + c, j] = ((weight[j] * g[c, j] + weight[j + q] * g[c, j + q])
+                                   + (weight[j + 2 * q] * g[c, j + 2 * q] + weight[j + 3 * q] * g[c, j + 3 * q]))
         _sum_lanes(lanes)
         s_x, s_y = lanes[1, 0], lanes[2, 0]
         pair_grad[k, 0] = ca * s_x + cb * s_y
@@ -392,8 +261,8 @@ def _sum_lanes(lanes):
     while h > 1:
         half = h // 2
         for r in range(rows):
-            for l in range(half):
-                lanes[r, l] += lanes[r, l + half]
+            for j in range(half):
+                lanes[r, j] += lanes[r, j + half]
             if h % 2:
                 lanes[r, 0] += lanes[r, h - 1]
         h = half

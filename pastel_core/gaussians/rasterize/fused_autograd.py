@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pastel_core.gaussians.rasterize import fused
+from pastel_core.gaussians.rasterize import fused, fused_bins
 from pastel_core.gaussians.rasterize.project import Projected
 
 
@@ -25,18 +25,14 @@ class _Fused(torch.autograd.Function):
         per_cam = colors.dim() == 3
         rgb = colors if per_cam else colors[None].expand(num_cams, -1, -1)
         feat = torch.cat([rgb, depths[..., None], depths.new_ones(num_cams, num, 1)], -1)  # [C, N, D + 2]
-        order = torch.full((num_cams, num), -1, dtype=torch.int64)
-        for cam in range(num_cams):
-            ids = torch.nonzero(visible[cam])[:, 0]
-            ids = ids[torch.argsort(depths[cam, ids].detach(), stable=True)]  # front to back
-            order[cam, :len(ids)] = ids
+        order = fused_bins.depth_order(_numpy(depths), visible.numpy())
         tiles_x, tiles_y = (width + tile - 1) // tile, (height + tile - 1) // tile
         arrays = {"means2d": _numpy(means2d), "conics": _numpy(conics), "log_opacity": np.log(_numpy(opacities)),
                   "feat": _numpy(feat)}
         dtype = arrays["means2d"].dtype
-        start, gaussian = fused.bin_pairs(order.numpy(), arrays["means2d"], _numpy(radii.to(means2d.dtype)),
-                                          arrays["conics"], arrays["log_opacity"], tile, tiles_x, tiles_y, width,
-                                          height, numba.get_num_threads())
+        start, gaussian = fused_bins.bin_pairs(order, arrays["means2d"], _numpy(radii.to(means2d.dtype)),
+                                               arrays["conics"], arrays["log_opacity"], tile, tiles_x, tiles_y,
+                                               width, height, numba.get_num_threads())
         consts = fused.constants(dtype)
         num_tiles, num_pix = num_cams * tiles_x * tiles_y, tile * tile
         out = np.empty((num_tiles, num_pix, feat.shape[-1]), dtype)

@@ -13,14 +13,17 @@ Targets (2 CPU cores): >= 50x the dense reference at 2k Gaussians and
 (``fraction_of_flop_bound``: evaluations/s x ``FLOP_PER_PAIR`` / sgemm
 FLOP/s); peak memory < 300 MB at 50k and 256x192. Evaluations are the
 (Gaussian, 8x8 tile) pairs times 64 pixels: the work the tiles are given
-(pixels that stopped early still count).
+(pixels that stopped early still count, and so do the pairs the fused
+binning culls because they composite nothing: the count is the same for
+every design).
 
 ``FLOP_PER_PAIR`` (84) and ``BYTES_PER_PAIR`` count the arithmetic and the
 tensor accesses per evaluation of the torch-ops compositor (forward and
 backward, read from ``composite.py``); they stay fixed whatever a design
 needs, so that the fractions compare designs. The machine's sgemm rate and
 the rates of an elementwise op on a cache-sized and a DRAM-sized tensor are
-measured in the same run.
+measured in the same run, before and after the cases; the fractions use the
+best of them.
 """
 
 import json
@@ -107,8 +110,10 @@ def _best(fn, repeats: int) -> float:
     return min(fn() for _ in range(repeats))
 
 
-def machine_limits() -> dict:
-    """Measured sgemm FLOP/s, and element rates of an elementwise multiply in cache and from DRAM."""
+def machine_limits(rounds: int = 3) -> dict:
+    """Measured sgemm FLOP/s (the best of ``rounds`` timings of 10 products: on a shared machine a single one
+    moved from 200 to 300 GFLOP/s within minutes, and the bound is what the machine can do), and element rates
+    of an elementwise multiply in cache and from DRAM."""
     a = torch.rand(1024, 1024)
 
     def timed(fn, n):
@@ -118,7 +123,7 @@ def machine_limits() -> dict:
             fn()
         return (time.perf_counter() - start) / n
 
-    gemm = 2 * 1024**3 / timed(lambda: a @ a, 10)
+    gemm = max(2 * 1024**3 / timed(lambda: a @ a, 10) for _ in range(rounds))
     small, large = torch.rand(128 * 64 * 64), torch.rand(64 * 2**20)
     cached = small.numel() / timed(lambda: small * small, 200)
     dram = large.numel() / timed(lambda: large * large, 5)
@@ -126,7 +131,7 @@ def machine_limits() -> dict:
     return {"sgemm_flop_per_second": gemm, "cached_bytes_per_second": cached * 12, "dram_bytes_per_second": dram * 12}
 
 
-def _case(width: int, height: int, num: int, limits: dict, repeats: int, peak_memory: bool) -> dict:
+def _case(width: int, height: int, num: int, repeats: int, peak_memory: bool) -> dict:
     evals = _evaluations(num, width, height)
     fused_fwd, fused_bwd = min((_phases("fused", num, width, height) for _ in range(repeats + 1)), key=sum)
     seconds = fused_fwd + fused_bwd
@@ -135,10 +140,6 @@ def _case(width: int, height: int, num: int, limits: dict, repeats: int, peak_me
            "fused_forward_seconds": fused_fwd, "fused_backward_seconds": fused_bwd, "torch_seconds": torch_seconds,
            "speedup_vs_torch_compositor": torch_seconds / seconds, "evals_per_second": evals / seconds,
            "torch_evals_per_second": evals / torch_seconds}
-    flop = limits["sgemm_flop_per_second"]
-    row["fraction_of_flop_bound"] = evals * FLOP_PER_PAIR / seconds / flop
-    row["torch_fraction_of_flop_bound"] = evals * FLOP_PER_PAIR / torch_seconds / flop
-    row["fraction_of_cached_traffic_bound"] = evals * BYTES_PER_PAIR / seconds / limits["cached_bytes_per_second"]
     if num <= 2000 and width * height <= 128 * 96:
         row["dense_seconds"] = _step("dense", num, width, height)
         row["speedup_vs_dense"] = row["dense_seconds"] / seconds
@@ -152,8 +153,16 @@ def _case(width: int, height: int, num: int, limits: dict, repeats: int, peak_me
 
 def bench_raster(cases=CASES, repeats: int = 3, peak_memory: bool = True) -> dict:
     _step("fused", 10, 16, 16)  # compiles (or loads) the kernels outside the timings
-    limits = machine_limits()
-    rows = [_case(width, height, num, limits, repeats, peak_memory) for width, height, num in cases]
+    before = machine_limits()
+    rows = [_case(width, height, num, repeats, peak_memory) for width, height, num in cases]
+    after = machine_limits()
+    limits = {key: max(before[key], after[key]) for key in before}  # the bound: the best the machine showed
+    for row in rows:
+        work = row["evals"] * FLOP_PER_PAIR
+        row["fraction_of_flop_bound"] = work / row["fused_seconds"] / limits["sgemm_flop_per_second"]
+        row["torch_fraction_of_flop_bound"] = work / row["torch_seconds"] / limits["sgemm_flop_per_second"]
+        row["fraction_of_cached_traffic_bound"] = (row["evals"] * BYTES_PER_PAIR / row["fused_seconds"]
+                                                   / limits["cached_bytes_per_second"])
     by_case = {(r["width"], r["height"], r["gaussians"]): r for r in rows}
     met = {}
     if (128, 96, 2000) in by_case and "speedup_vs_dense" in by_case[(128, 96, 2000)]:
@@ -167,6 +176,7 @@ def bench_raster(cases=CASES, repeats: int = 3, peak_memory: bool = True) -> dic
                                               "8x8 tiles, analytic backwards",
             "rows": rows, "targets": TARGETS, "targets_met": met,
             "machine": {"torch_threads": torch.get_num_threads(), "numba_threads": numba.get_num_threads(), **limits,
+                        "sgemm_before": before["sgemm_flop_per_second"], "sgemm_after": after["sgemm_flop_per_second"],
                         "flop_per_pair": FLOP_PER_PAIR, "bytes_per_pair": BYTES_PER_PAIR},
             "gpu": torch.cuda.get_device_name() if torch.cuda.is_available() else None}
 

@@ -44,6 +44,7 @@ class View:
     K: Tensor  # [3, 3]
     rgb: Tensor  # [H, W, 3] in [0, 1]
     depth_m: Tensor | None = None  # [H, W], 0 = invalid
+    depth_scale: float | None = None  # the median of depth_m's valid pixels (computed from it when None)
     dynamic_mask: Tensor | None = None  # [H, W] bool
     rgb_mask: Tensor | None = None  # [H, W] bool: where the colour loss applies (None = everywhere)
     rgb_weight: float = 1.0  # weight of this view's colour term (the refinement's prior views)
@@ -93,6 +94,19 @@ def rgb_loss(render: Tensor, target: Tensor, ssim_weight: float, mask: Tensor | 
     return (1 - ssim_weight) * l1 + ssim_weight * (1 - ssim)
 
 
+def depth_loss(depth: Tensor, target: Tensor, scale: float | None = None) -> Tensor | None:
+    """The mean absolute depth error over the target's valid pixels (> 0), divided by ``scale`` (default: the
+    median of the valid target depth); None where no pixel is valid."""
+    valid = target > 0
+    count = int(valid.sum())
+    if count == 0:
+        return None
+    if scale is None:
+        scale = float(target[valid].median())
+    # a masked sum: boolean indexing cost as much again, with its backward
+    return torch.where(valid, (depth - target).abs(), 0.0).sum() / (count * scale)
+
+
 def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int,
               height: int) -> tuple[Tensor, dict[str, float], Rasterized]:
     g = scene.at_time(view.t)
@@ -107,10 +121,9 @@ def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int,
     key = "rgb" if view.rgb_mask is None else "refine"
     terms = {key: view.rgb_weight * rgb_loss(rgb, view.rgb, cfg.ssim_weight, view.rgb_mask)}
     if view.depth_m is not None and cfg.depth_weight > 0:
-        valid = view.depth_m > 0
-        if bool(valid.any()):
-            scale = view.depth_m[valid].median()
-            terms["depth"] = cfg.depth_weight * ((depth - view.depth_m).abs()[valid]).mean() / scale
+        term = depth_loss(depth, view.depth_m, view.depth_scale)
+        if term is not None:
+            terms["depth"] = cfg.depth_weight * term
     if view.dynamic_mask is not None and cfg.mask_weight > 0:
         terms["mask"] = cfg.mask_weight * (dyn_alpha - view.dynamic_mask.float()).square().mean()
     if cfg.motion_weight > 0:

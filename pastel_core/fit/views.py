@@ -27,14 +27,18 @@ class TrainingViews:
         self.dynamic = None if train.dynamic_mask is None else store.get_array(train.dynamic_mask, mmap=True)
         self.cams = torch.from_numpy(store.get_array(train.cam_from_world)).float().to(self.device)
         self.Ks = torch.from_numpy(store.get_array(train.intrinsics)).float().to(self.device)
+        self._depth_scale: dict[int, float] = {}  # per frame, the median of its valid depth (the loss's scale)
 
     def __len__(self) -> int:
         return len(self.cams)
 
     def __call__(self, i: int) -> View:
         to = lambda a: torch.from_numpy(np.array(a)).to(self.device)  # noqa: E731
+        depth = None if self.depth is None else to(self.depth[i])
+        if depth is not None and i not in self._depth_scale and bool((depth > 0).any()):
+            self._depth_scale[i] = float(depth[depth > 0].median())
         return View(t=i, cam_from_world=self.cams[i], K=self.Ks[i], rgb=to(self.rgb[i]).float() / 255.0,
-                    depth_m=None if self.depth is None else to(self.depth[i]),
+                    depth_m=depth, depth_scale=self._depth_scale.get(i),
                     dynamic_mask=None if self.dynamic is None else to(self.dynamic[i]))
 
 

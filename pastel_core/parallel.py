@@ -1,6 +1,6 @@
-"""Numba's threading layer, chosen once for every parallel kernel of pastel
-(the panorama build, the fused compositor): import this module before a
-kernel compiles.
+"""Numba's threading layer and vector width, chosen once for every kernel of
+pastel (the panorama build, the fused projection, compositor and SSIM):
+import this module before a kernel compiles.
 
 OpenMP first: it is thread-safe (Prefect runs tasks in threads, unlike the
 workqueue layer), and it skips the TBB attempt, which warns when the

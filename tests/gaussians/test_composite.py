@@ -261,10 +261,12 @@ def test_gaussians_behind_stopped_pixels_get_exactly_no_gradient():
         assert float(means.grad[n_wall:].abs().sum()) == 0.0 and float(colours.grad[n_wall:].abs().sum()) == 0.0
 
 
+@pytest.mark.e2e
 def test_compiled_and_cached_kernels_compute_the_same_bits(tmp_path):
     """A process that compiles the fused kernels (projection, compositor, and the fit's SSIM) and one that loads
     them from Numba's cache render and differentiate bit for bit alike (fast-math flags broke this; a resumed
-    run must equal an uninterrupted one)."""
+    run must equal an uninterrupted one). In the long tier: compiling every kernel in a fresh process takes
+    about 45 s on 2 cores."""
     import os
     import subprocess
     import sys

@@ -25,7 +25,7 @@ demo: install
 	$(BIN)/pastel demo
 	$(BIN)/pastel demo --scene-preset tiny --scene-shape room --seed 4 --preset smoke
 
-# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 7 min on 2 cores).
+# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 10 min on 2 cores).
 test: install
 	$(BIN)/python -m pytest -q -m "not e2e" --durations=15
 

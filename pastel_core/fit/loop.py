@@ -94,6 +94,12 @@ def rgb_loss(render: Tensor, target: Tensor, ssim_weight: float, mask: Tensor | 
     return (1 - ssim_weight) * l1 + ssim_weight * (1 - ssim)
 
 
+def valid_median(target: Tensor) -> float | None:
+    """The median of the target depth's valid pixels (> 0), the depth term's scale; None where none is valid."""
+    valid = target > 0
+    return float(target[valid].median()) if bool(valid.any()) else None
+
+
 def depth_loss(depth: Tensor, target: Tensor, scale: float | None = None) -> Tensor | None:
     """The mean absolute depth error over the target's valid pixels (> 0), divided by ``scale`` (default: the
     median of the valid target depth); None where no pixel is valid."""
@@ -102,7 +108,7 @@ def depth_loss(depth: Tensor, target: Tensor, scale: float | None = None) -> Ten
     if count == 0:
         return None
     if scale is None:
-        scale = float(target[valid].median())
+        scale = valid_median(target)
     # a masked sum: boolean indexing cost as much again, with its backward
     return torch.where(valid, (depth - target).abs(), 0.0).sum() / (count * scale)
 

@@ -10,7 +10,7 @@ from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact
 from pastel_core.evaluate.metrics import psnr
 from pastel_core.fileio.images import encode_png
 from pastel_core.fileio.store import ArtifactStore
-from pastel_core.fit.loop import FitLog, View
+from pastel_core.fit.loop import FitLog, View, valid_median
 from pastel_core.gaussians.model import GaussianScene
 from pastel_core.viz.loss_curve import loss_curve_figure
 
@@ -35,8 +35,8 @@ class TrainingViews:
     def __call__(self, i: int) -> View:
         to = lambda a: torch.from_numpy(np.array(a)).to(self.device)  # noqa: E731
         depth = None if self.depth is None else to(self.depth[i])
-        if depth is not None and i not in self._depth_scale and bool((depth > 0).any()):
-            self._depth_scale[i] = float(depth[depth > 0].median())
+        if depth is not None and i not in self._depth_scale:
+            self._depth_scale[i] = valid_median(depth)
         return View(t=i, cam_from_world=self.cams[i], K=self.Ks[i], rgb=to(self.rgb[i]).float() / 255.0,
                     depth_m=depth, depth_scale=self._depth_scale.get(i),
                     dynamic_mask=None if self.dynamic is None else to(self.dynamic[i]))

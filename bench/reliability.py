@@ -44,8 +44,11 @@ def _command(scene: Path, out: Path, work: Path) -> list[str]:
 
 def _env(root: Path, child_environment: Callable[..., dict[str, str]]) -> dict[str, str]:
     """The runs' environment: ``child_environment``'s, with one Numba cache for every run of the matrix (the
-    kernels compile once, and a kill during a compile must not break the next run)."""
-    return child_environment(NUMBA_CACHE_DIR=str(root / "numba-cache"))
+    kernels compile once, and a kill during a compile must not break the next run): the one it names, else
+    one under ``root``."""
+    env = child_environment()
+    env.setdefault("NUMBA_CACHE_DIR", str(root / "numba-cache"))
+    return env
 
 
 def run_outputs(run: Path) -> dict:

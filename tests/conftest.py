@@ -1,6 +1,8 @@
 """Shared fixtures. Prefect's environment is set before anything imports it:
 its home, results and cache records go to a temporary folder, so caches never
-leak between test runs (Prefect reads its settings once, at import)."""
+leak between test runs (Prefect reads its settings once, at import). Compiled
+Numba kernels are the exception: one cache, keyed on the library's source, for
+every process of every session (``kernel_cache_dir``)."""
 
 import os
 import shutil
@@ -11,6 +13,9 @@ import pytest
 
 _SESSION_WORK = Path(tempfile.mkdtemp(prefix="pastel-tests-"))
 os.environ.setdefault("PASTEL_HOME", str(_SESSION_WORK))
+from tests.helpers.source import kernel_cache_dir  # noqa: E402
+
+os.environ.setdefault("NUMBA_CACHE_DIR", str(kernel_cache_dir()))  # before numba is imported
 from flows.environment import configure_prefect  # noqa: E402
 
 configure_prefect(_SESSION_WORK)
@@ -86,8 +91,9 @@ def prefect_harness():
 @pytest.fixture(scope="session")
 def tiny_cli_run(tiny_scene, tmp_path_factory) -> dict:
     """The fast tier's one run through every stage: ``pastel run`` of the tiny scene at the smoke preset, as
-    a user runs it (embedded server, $HOME empty), under the socket guard (tests/reliability/guard: every
-    connect and bind of every process logged, anything not loopback refused). Once per session.
+    a user runs it (embedded server, $HOME empty; only its Numba cache is the session's, a user's is
+    tests/flows/test_environment.py's), under the socket guard (tests/reliability/guard: every connect and
+    bind of every process logged, anything not loopback refused). Once per session.
 
     Returns {"root", "out", "work", "home", "env", "stdout", "net_log"}; ``out`` is shared: copy it before
     changing it. A second run with ``env`` and ``--preset smoke`` finds every stage cached."""

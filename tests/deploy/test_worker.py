@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from flows.environment import child_environment
 from pastel_core.jobs.presets import preset_params
+from tests.helpers.cli import child_env
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
@@ -45,11 +45,11 @@ def _wait_healthy(url: str, server: subprocess.Popen, timeout: float = 180) -> N
 def server(tmp_path):
     """``prefect server start`` on 127.0.0.1 with its own home and database; yields the environment to use."""
     port = _free_port()
-    env = child_environment(
+    env = child_env(
         PREFECT_HOME=str(tmp_path / "prefect"), PREFECT_SERVER_ANALYTICS_ENABLED="false", DO_NOT_TRACK="1",
         PREFECT_SERVER_DATABASE_CONNECTION_URL=f"sqlite+aiosqlite:///{tmp_path / 'prefect.db'}",
         PREFECT_API_URL=f"http://127.0.0.1:{port}/api", PREFECT_SERVER_API_HOST="127.0.0.1",
-        PREFECT_LOGGING_LEVEL="INFO", NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+        PREFECT_LOGGING_LEVEL="INFO")
     log = open(tmp_path / "server.log", "w")
     proc = subprocess.Popen([*PREFECT, "server", "start", "--host", "127.0.0.1", "--port", str(port)], env=env,
                             stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)

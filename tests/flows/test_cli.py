@@ -37,7 +37,6 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
     assert (work / "prefect" / "prefect.db").exists()
     assert (work / "store" / "prefect" / "results").is_dir()
-    assert (work / "cache" / "numba").is_dir()  # compiled kernels
     assert not any(home.iterdir()), sorted(home.rglob("*"))
     result = pastel("inspect", root / "b", "--json", cwd=root)
     assert result.returncode == 0, result.stderr

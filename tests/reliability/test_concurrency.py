@@ -10,9 +10,8 @@ import sys
 import pytest
 
 from bench.reliability import ORDER, run_outputs
-from flows.environment import child_environment
 from pastel_core.fileio.store import sha256_file
-from tests.helpers.cli import ROOT, pastel
+from tests.helpers.cli import ROOT, child_env, pastel
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
@@ -21,7 +20,7 @@ def test_a_run_and_a_dataset_job_on_one_store_compute_each_stage_once(tiny_scene
     store = tmp_path / "store"
     run = subprocess.Popen([sys.executable, "-m", "flows.cli", "run", str(tiny_scene), "--out", str(tmp_path / "run"),
                             "--work", str(tmp_path / "work-run"), "--store", str(store), "--preset", "smoke",
-                            "--no-progress"], cwd=ROOT, env=child_environment(), stdout=subprocess.DEVNULL,
+                            "--no-progress"], cwd=ROOT, env=child_env(), stdout=subprocess.DEVNULL,
                            stderr=subprocess.PIPE, text=True)
     job = pastel("dataset", tiny_scene.parent, "--out", tmp_path / "job", "--work", tmp_path / "work-job",
                   "--store", store, "--preset", "smoke", "--no-progress", "--only", tiny_scene.name)

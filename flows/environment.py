@@ -90,5 +90,10 @@ def shared_server() -> Iterator[str | None]:
         with temporary_settings({PREFECT_API_URL: server.api_url}):
             yield server.api_url
     finally:
+        # The run logs still queued for the API go before the server: sent after it, each batch waits out the
+        # client's retries (a minute at the end of a ``--verbose`` dataset job).
+        from prefect.logging.handlers import APILogWorker
+
+        APILogWorker.drain_all(timeout=30)
         os.environ.pop("PREFECT_API_URL", None)
         server.stop()

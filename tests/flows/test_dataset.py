@@ -88,6 +88,7 @@ def test_worker_processes_share_one_server(tiny_dataset, tiny_dataset_job, tmp_p
                                                                        ("c-broken", "failed")]
     assert summary["scenes"][0]["metrics"]["psnr"] > 15 and summary["scenes"][0]["cached_stages"] == 10
     assert "Starting temporary server" not in result.stderr  # no worker started its own
+    assert "Error logging to API" not in result.stderr  # the run logs went to the server before it stopped
     (log,) = (tmp_path / "work" / "logs").glob("dataset-*.log")
     assert log.read_text().count("Starting temporary server") == 1  # the CLI's shared one
 
@@ -104,7 +105,7 @@ def test_cluster_workers_share_one_server(runner, tiny_dataset, tiny_dataset_job
     assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),
                                                                        ("c-broken", "failed")]
     assert summary["scenes"][0]["metrics"]["psnr"] > 15 and summary["scenes"][0]["cached_stages"] == 10
-    assert "Starting temporary server" not in result.stderr
+    assert "Starting temporary server" not in result.stderr and "Error logging to API" not in result.stderr
     (log,) = (tmp_path / "work" / "logs").glob("dataset-*.log")
     text = log.read_text()
     assert text.count("Starting temporary server") == 1 and f"on the {runner} runner" in text

@@ -176,17 +176,20 @@ def crash_trial(scene: Path, root: Path, env: dict[str, str], stage: str, fracti
 
 
 def crash_matrix(scene: Path, root: Path, stages: tuple[str, ...] = ORDER, trials: int = 3, seed: int = 0, *,
-                 child_environment: Callable[..., dict[str, str]]) -> dict:
+                 child_environment: Callable[..., dict[str, str]], warm_up: bool = True) -> dict:
     """Every stage in ``stages`` killed ``trials`` times at random points; a JSON-ready summary.
 
-    ``child_environment(**extra)``: the environment of a ``pastel`` process started by this one."""
+    ``child_environment(**extra)``: the environment of a ``pastel`` process started by this one. ``warm_up``:
+    a first uninterrupted run compiles the Numba kernels, so that the reference run's stage windows are
+    those of a warm run, and its outputs must equal the reference's (``uninterrupted_runs_identical``, None
+    without it); leave it out when that environment's Numba cache is already warm."""
     unknown = set(stages) - set(STAGES)
     if unknown:
         raise ValueError(f"unknown stages {sorted(unknown)}; known: {', '.join(ORDER)}")
     rng = random.Random(seed)
     env = _env(root, child_environment)
     started = time.perf_counter()
-    warmup = reference_run(scene, root, env, "warmup")  # compiles the Numba kernels: the windows are then warm
+    warmup = reference_run(scene, root, env, "warmup") if warm_up else None
     reference = reference_run(scene, root, env)
     results = [crash_trial(scene, root, env, stage, rng.uniform(0.05, 0.9), reference)
                for stage in stages for _ in range(trials)]
@@ -194,7 +197,7 @@ def crash_matrix(scene: Path, root: Path, stages: tuple[str, ...] = ORDER, trial
                 and r.get("reused_exactly_the_finished")]
     return {"scene": str(scene), "trials": len(results), "survived": len(survived),
             "landed": sum(r["landed"] for r in results),
-            "uninterrupted_runs_identical": warmup["outputs"] == reference["outputs"],
+            "uninterrupted_runs_identical": warmup["outputs"] == reference["outputs"] if warmup else None,
             "stage_windows_s": {s: round(b - a, 2) for s, (a, b) in reference["windows"].items()},
             "killed_in": {s: sum(r["killed_in"] == s for r in results) for s in ORDER},
             "seconds": round(time.perf_counter() - started, 1), "results": results}

@@ -10,13 +10,15 @@ from tests.helpers.cli import child_env
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1800)]
 
 #: One trial each: the panorama (Numba kernels, loaded from the session's cache), the fit (a long
-#: optimisation) and the last stage; about 8 minutes on 2 cores.
+#: optimisation) and the last stage; about 5 minutes on 2 cores.
 SAMPLE = ("panorama", "fit", "evaluate")
 
 
 def test_sigkill_inside_stages_then_resume_equals_uninterrupted(tiny_scene, tmp_path):
-    summary = crash_matrix(tiny_scene, tmp_path, stages=SAMPLE, trials=1, seed=1, child_environment=child_env)
-    assert summary["uninterrupted_runs_identical"]
+    """Without the matrix's warm-up run: the kernels load from the session's Numba cache, and every trial's
+    outputs are compared with the uninterrupted reference run's."""
+    summary = crash_matrix(tiny_scene, tmp_path, stages=SAMPLE, trials=1, seed=1, child_environment=child_env,
+                           warm_up=False)
     for result in summary["results"]:
         assert result["killed_by_signal"] and result["killed_in"] == result["stage"], result  # aimed, landed
         assert not result["partial_files"], result

@@ -60,6 +60,14 @@ def _add_params(p: argparse.ArgumentParser, preset: bool = True) -> None:
         p.add_argument("--preset", default="default", help="named preset applied first: default, paper, smoke")
 
 
+def _add_until(p: argparse.ArgumentParser) -> None:
+    from pastel_core.stages import STAGES
+
+    p.add_argument("--until", default=None, choices=list(STAGES), metavar="STAGE",
+                   help="run the stages up to STAGE and stop, with the report of those stages (estimate: the "
+                        f"cameras only, in OUT/exports/); one of {', '.join(STAGES)}")
+
+
 def _add_job(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenes-at-once", type=int, default=2, help="scenes running at the same time (default 2)")
     p.add_argument("--heavy-at-once", type=int, default=1,
@@ -94,12 +102,15 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="run folder; default WORK/runs/<scene>")
     _add_common(p)
     _add_params(p)
+    _add_until(p)
 
     p = sub.add_parser("run", help="reconstruct one scene", epilog=epilog, formatter_class=fmt)
     p.add_argument("scene", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="run folder (report.json, stages/, metrics.md)")
+    p.add_argument("--out", type=Path, required=True, help="run folder (report.json, stages/, metrics.md, "
+                                                           "exports/)")
     _add_common(p)
     _add_params(p)
+    _add_until(p)
 
     p = sub.add_parser("dataset", help="reconstruct every scene of a dataset root", epilog=epilog,
                        formatter_class=fmt)
@@ -108,6 +119,7 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     _add_common(p)
     _add_params(p)
     _add_job(p)
+    _add_until(p)
 
     p = sub.add_parser("nightly", help="nightly benchmark: a dataset with a fixed preset, compared with the "
                                        "previous night and the paper (formerly pastel benchmark)")

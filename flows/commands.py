@@ -46,7 +46,7 @@ def _job(args: argparse.Namespace):
     return DatasetJobConfig(scenes_at_once=args.scenes_at_once, heavy_at_once=args.heavy_at_once,
                             heavy_limit=args.heavy_limit, only=tuple(args.only), workers=args.workers,
                             runner=args.runner or ("process" if args.workers else "thread"),
-                            dask_address=args.dask_address, ray_address=args.ray_address)
+                            dask_address=args.dask_address, ray_address=args.ray_address, until=args.until)
 
 
 def _progress(args: argparse.Namespace):
@@ -73,7 +73,8 @@ def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
     from flows.reconstruct import reconstruct_scene
 
     with _progress(args):
-        report = reconstruct_scene(scene=scene.resolve(), out=out.resolve(), store=store, params=params)
+        report = reconstruct_scene(scene=scene.resolve(), out=out.resolve(), store=store, params=params,
+                                   until=args.until)
     _print_report(report, out.resolve())
     return 0
 

@@ -45,10 +45,10 @@ from tasks.publish import artifact_key
 
 @task(name="scene", cache_policy=NO_CACHE, task_run_name="scene-{scene.name}")
 def scene_job(scene: Path, root: Path, out: Path, store: StoreSpec, params: ReconstructParams,
-              heavy_limit: str) -> RunReport:
+              heavy_limit: str, until: str | None = None) -> RunReport:
     """One scene's ``reconstruct_scene`` (a subflow: its own run in the UI), if it lies inside ``root``."""
     return reconstruct_scene(scene=confined_scene(scene, root), out=out, store=store, params=params,
-                             heavy_limit=heavy_limit)
+                             heavy_limit=heavy_limit, until=until)
 
 
 def _fresh_report(path: Path, since: float) -> RunReport | None:
@@ -108,7 +108,8 @@ def reconstruct_dataset(
     named = [s for s in scenes if printable_path(s) == str(s)]  # a non-UTF-8 name cannot reach Prefect's API
     with _HeavyLimit(job) as limit, task_runner(job) as runner:
         futures = {s: runner.submit(scene_job, {"scene": s, "root": Path(root), "out": Path(out) / s.name,
-                                                "store": store, "params": params, "heavy_limit": limit})
+                                                "store": store, "params": params, "heavy_limit": limit,
+                                                "until": job.until})
                    for s in named}
         wait(list(futures.values()))
     outcomes: list[SceneOutcome] = []

@@ -10,11 +10,12 @@ from pathlib import Path
 
 from prefect import flow
 
-from flows.runner import StageRunner
+from flows.runner import StageRunner, StopAfterStage
 from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
+from pastel_core.stages import STAGES
 from tasks.estimate import estimate
 from tasks.evaluate import evaluate
 from tasks.expand import expand
@@ -30,13 +31,18 @@ from tasks.trajectory import trajectory
 @flow(name="reconstruct-scene", flow_run_name="scene-{scene.name}", validate_parameters=True)
 def reconstruct_scene(
     scene: Path, out: Path, store: StoreSpec, params: ReconstructParams = ReconstructParams(),  # noqa: B008
-    heavy_limit: str | None = None,
+    heavy_limit: str | None = None, until: str | None = None,
 ) -> RunReport:
-    """Reconstruct one scene; writes ``out/report.json`` and ``out/stages/*.json``.
+    """Reconstruct one scene; writes ``out/report.json``, ``out/stages/*.json`` and, once the estimate stage
+    has run, the cameras in ``out/exports/``.
 
     ``heavy_limit``: a Prefect global concurrency limit the heavy stages take a slot of (a dataset job's).
+    ``until``: the last stage to run (one of ``pastel_core.stages.STAGES``); the report covers the stages up
+    to it.
     """
-    runner = StageRunner(store, out, heavy_limit)
+    if until is not None and until not in STAGES:
+        raise ValueError(f"until={until!r}: not a stage; the stages are {', '.join(STAGES)}")
+    runner = StageRunner(store, out, heavy_limit, None if until == list(STAGES)[-1] else until)
     source = None
     try:
         source = describe_scene(scene)
@@ -53,6 +59,8 @@ def reconstruct_scene(
         rendered = runner.run("render", render, scene_artifact, fitted, refined, plan, pano, params.render, store)
         scores = runner.run("evaluate", evaluate, scene_artifact, rendered, filled, params.evaluate, store)
         runner.export_metrics(scores)
+    except StopAfterStage:
+        pass
     except Exception:
         runner.write_report(Path(scene).name, Path(scene).resolve(),
                             source.fingerprint if source else None, params, failed=True)

@@ -18,6 +18,7 @@ from pydantic import BaseModel
 
 import pastel_core
 from pastel_core.artifacts.evaluate import EvaluationArtifact
+from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
 from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.locks import exclusive
@@ -25,6 +26,7 @@ from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.jobs.dataset import headline_metrics
 from pastel_core.report.render import slug
 from pastel_core.report.scene import write_scene_report
+from pastel_core.scenes.camera_export import export_cameras
 from pastel_core.stages import stage_code_version
 from tasks.caching import bind_to_store, follow_moved_store, stage_cache_policy
 from tasks.publish import artifact_key
@@ -36,6 +38,10 @@ def _refs(manifest: BaseModel) -> list:
     return refs() if callable(refs) else []
 
 
+class StopAfterStage(Exception):  # noqa: N818  (not an error: the run was asked to stop there)
+    """Raised by ``StageRunner.run`` after the stage a run was asked to stop at (``until``)."""
+
+
 def one_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0] if text else ''}"
@@ -44,9 +50,12 @@ def one_line(exc: BaseException) -> str:
 class StageRunner:
     """Runs a scene's stages in order and writes the run folder."""
 
-    def __init__(self, store: StoreSpec, out_dir: Path, heavy_limit: str | None = None) -> None:
+    def __init__(self, store: StoreSpec, out_dir: Path, heavy_limit: str | None = None,
+                 until: str | None = None) -> None:
         self.store_spec = store
         self.heavy_limit = heavy_limit
+        self.until = until
+        self.exports: dict[str, str] = {}
         self.metrics: dict[str, float | None] = {}
         self.store = ArtifactStore(store)
         self.out_dir = Path(out_dir)
@@ -77,7 +86,22 @@ class StageRunner:
             compute_seconds=sum(times.compute), peak_rss_gib=times.peak_rss_gib()))
         logger.info("stage %s: %s in %.2f s", stage, "cached" if cache_hit else "completed",
                     time.perf_counter() - start)
+        if stage == "estimate":
+            self._export_cameras(manifest)
+        if stage == self.until:
+            logger.info("stopping after stage %s, as asked", stage)
+            raise StopAfterStage(stage)
         return manifest
+
+    def _export_cameras(self, scene: SceneArtifact) -> None:
+        """``OUT/exports/``: the cameras for other tools (``pastel_core.scenes.camera_export``). A failed export
+        is a warning: the reconstruction does not need it."""
+        try:
+            written = export_cameras(scene, self.store, self.out_dir / "exports")
+        except Exception as exc:  # noqa: BLE001
+            get_run_logger().warning("cameras not exported: %s", one_line(exc))
+            return
+        self.exports = {kind: f"exports/{getattr(written, kind)}" for kind in ("transforms", "colmap", "images")}
 
     def _run_task(self, stage: str, task: Task, args: tuple) -> tuple[Any, bool]:
         """(manifest, cache hit); a cached manifest whose files are damaged is recomputed.
@@ -148,7 +172,7 @@ class StageRunner:
             store_root=str(self.store_spec.root), pastel_version=pastel_core.__version__,
             started_at=self.started_at, seconds=time.perf_counter() - self.started,
             status="failed" if failed else "completed", stages=tuple(self.records),
-            params=params.model_dump(mode="json"), metrics=self.metrics,
+            params=params.model_dump(mode="json"), metrics=self.metrics, until=self.until, exports=self.exports,
         )
         atomic_write_text(self.out_dir / "report.json",
                           json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))

@@ -54,3 +54,8 @@ class RunReport(BaseModel):
         default_factory=dict, description="Headline metrics of the primary method: its val means (DyCheck keys: "
                                           "psnr, ssim, lpips, mpsnr, mssim, mlpips) and its beyond means prefixed "
                                           "beyond_.")
+    until: str | None = Field(None, description="The last stage the run was asked for (``--until``); None = every "
+                                                "stage.")
+    exports: dict[str, str] = Field(
+        default_factory=dict, description="What the run exported for other tools, by kind (transforms, colmap, "
+                                          "images), as paths relative to the run folder.")

@@ -4,7 +4,7 @@ import math
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.jobs import DatasetSummary, Metrics, SceneOutcome, SceneStatus
@@ -13,6 +13,7 @@ from pastel_core.errors import SceneError
 from pastel_core.evaluate.table import format_metric
 from pastel_core.scenes.casual import VIDEO_SUFFIXES
 from pastel_core.scenes.source import detect_kind
+from pastel_core.stages import STAGES
 
 #: The headline metrics, in table order.
 HEADLINE = ("psnr", "ssim", "lpips", "mpsnr", "mssim", "mlpips", "beyond_psnr", "beyond_psnr_unseen")
@@ -138,6 +139,15 @@ class DatasetJobConfig(BaseModel):
                                                        "cluster of `workers` processes on loopback.")
     ray_address: str | None = Field(None, description="An existing Ray cluster ('auto' or ray://head:10001); None: "
                                                       "a local Ray of `workers` CPUs.")
+    until: str | None = Field(None, description="The last stage every scene runs (e.g. estimate: cameras only); "
+                                                "None: every stage.")
+
+    @field_validator("until")
+    @classmethod
+    def _a_stage(cls, value: str | None) -> str | None:
+        if value is not None and value not in STAGES:
+            raise ValueError(f"{value!r} is not a stage; the stages are {', '.join(STAGES)}")
+        return value
 
     @property
     def worker_count(self) -> int:

@@ -35,6 +35,8 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
     assert "cached" in result.stdout
     report = json.loads((root / "b" / "report.json").read_text())
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
+    assert (root / "b" / report["exports"]["transforms"]).is_file()  # written by every run, cached or not
+    assert (root / "b" / report["exports"]["colmap"] / "cameras.bin").is_file()
     assert (work / "prefect" / "prefect.db").exists()
     assert (work / "store" / "prefect" / "results").is_dir()
     assert not any(home.iterdir()), sorted(home.rglob("*"))
@@ -56,6 +58,8 @@ def test_a_copied_store_answers_every_stage_from_its_cache(tiny_scene, tiny_cli_
     assert result.returncode == 0, result.stderr[-3000:]
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
+    assert (root / "b" / report["exports"]["transforms"]).is_file()  # written by every run, cached or not
+    assert (root / "b" / report["exports"]["colmap"] / "cameras.bin").is_file()
     for record in (store / "prefect" / "cache-keys").iterdir():  # every record now names this store's result
         key = json.loads(record.read_text()).get("storage_key")
         assert key is None or key.startswith(str(store.resolve())), key

@@ -72,6 +72,7 @@ class SceneKind(enum.StrEnum):
     NSFF = "nsff"
     VIDEO = "video"
     IMAGES = "images"
+    TRANSFORMS = "transforms"
 
 
 class SceneSource(BaseModel):

@@ -15,6 +15,7 @@ from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio import kubric, llff
 from pastel_core.fileio.llff import image_files
 from pastel_core.scenes.casual import VIDEO_SUFFIXES
+from pastel_core.scenes.transforms import is_transforms_scene
 
 _CHUNK = 1 << 22
 
@@ -38,11 +39,14 @@ def detect_kind(root: Path) -> SceneKind:
         return SceneKind.KUBRIC4D
     if llff.is_llff_scene(root):
         return SceneKind.NSFF
+    if is_transforms_scene(root):
+        return SceneKind.TRANSFORMS
     if image_files(root):
         return SceneKind.IMAGES
     raise SceneError(root, "not a recognised scene layout (expected DyCheck iPhone: dataset.json, camera/, "
                            "splits/, rgb/; Kubric-4D: scn*_p0_v*.json, frames_p0_v*/; NSFF/LLFF: "
-                           "poses_bounds.npy, images/; a video file; or a folder of images)")
+                           "poses_bounds.npy, images/; nerfstudio / instant-ngp: transforms.json; a video file; or a "
+                           "folder of images)")
 
 
 def fingerprint_folder(root: Path) -> tuple[str, int, int]:

@@ -13,6 +13,7 @@ from pastel_core.scenes.frames import LoadedScene, store_loaded_scene
 from pastel_core.scenes.kubric import KubricConfig, load_kubric
 from pastel_core.scenes.nsff import load_nsff
 from pastel_core.scenes.perturb import perturb_training_estimates
+from pastel_core.scenes.transforms import load_transforms
 
 
 class IngestConfig(BaseModel):
@@ -45,6 +46,8 @@ def open_scene(source: SceneSource, cfg: IngestConfig) -> LoadedScene:
         return load_kubric(source, cfg.factor, cfg.kubric)
     if source.kind is SceneKind.NSFF:
         return load_nsff(source, cfg.factor)
+    if source.kind is SceneKind.TRANSFORMS:
+        return load_transforms(source, cfg.factor)
     return load_casual(source, cfg.casual)
 
 

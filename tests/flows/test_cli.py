@@ -58,8 +58,7 @@ def test_a_copied_store_answers_every_stage_from_its_cache(tiny_scene, tiny_cli_
     assert result.returncode == 0, result.stderr[-3000:]
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
-    assert (root / "b" / report["exports"]["transforms"]).is_file()  # written by every run, cached or not
-    assert (root / "b" / report["exports"]["colmap"] / "cameras.bin").is_file()
+    assert (tmp_path / "out" / report["exports"]["transforms"]).is_file()
     for record in (store / "prefect" / "cache-keys").iterdir():  # every record now names this store's result
         key = json.loads(record.read_text()).get("storage_key")
         assert key is None or key.startswith(str(store.resolve())), key

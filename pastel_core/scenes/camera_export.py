@@ -6,8 +6,9 @@
   relative to the folder, and its own intrinsics ``fl_x, fl_y, cx, cy, w, h`` with the principal point
   measured from the image's top-left corner (pastel's is from the top-left pixel's centre: + 0.5).
   ``train_filenames`` and ``val_filenames`` list the splits (nerfstudio reads them); every frame also
-  carries ``split``, ``time_id`` and ``frame_index`` (its index in the split); ``metric_scale`` and
-  ``fps`` are pastel's (other readers ignore them; pastel's ``transforms`` loader reads them back).
+  carries ``split``, ``time_id`` and ``frame_index`` (its index in the split); ``metric_scale``, ``fps``
+  and, when the scene has them, ``near`` and ``far`` (the depth range, in the poses' units) are pastel's
+  (other readers ignore them; pastel's ``transforms`` loader reads them back).
 - ``colmap/sparse/0``: a COLMAP model written by pycolmap (binary): one ``PINHOLE`` camera per distinct
   image size and intrinsics, one image per frame named ``<split>/<item id>.png`` (the image folder is
   ``images/``), ``cam_from_world`` in OpenCV axes as pastel's, no 3D points.
@@ -70,7 +71,7 @@ def _split_cameras(scene: SceneArtifact, store: ArtifactStore) -> _Cameras:
     return out
 
 
-def _transforms(splits: _Cameras, metric_scale: bool, fps: float) -> dict:
+def _transforms(splits: _Cameras, extras: dict) -> dict:
     frames, names = [], {}
     for name, split, poses, ks in splits:
         for i, item in enumerate(split.item_ids):
@@ -82,8 +83,7 @@ def _transforms(splits: _Cameras, metric_scale: bool, fps: float) -> dict:
                 "fl_x": float(k[0, 0]), "fl_y": float(k[1, 1]), "cx": float(k[0, 2] + 0.5),
                 "cy": float(k[1, 2] + 0.5), "w": split.width, "h": split.height,
                 "split": name, "time_id": split.time_ids[i], "frame_index": i})
-    out = {"camera_model": "OPENCV", "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, "metric_scale": metric_scale,
-           "fps": fps, "frames": frames}
+    out = {"camera_model": "OPENCV", "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, **extras, "frames": frames}
     for name in ("train", "val"):
         if name in names:
             out[f"{name}_filenames"] = names[name]
@@ -156,7 +156,9 @@ def export_cameras(scene: SceneArtifact, store: ArtifactStore, out_dir: Path) ->
         _replace_dir(tmp / "images", out_dir / "images")
         (out_dir / "colmap" / "sparse").mkdir(parents=True, exist_ok=True)
         _replace_dir(tmp / "colmap" / "sparse" / "0", out_dir / "colmap" / "sparse" / "0")
-    transforms = _transforms(splits, scene.metric_scale, scene.fps)
+    extras = {"metric_scale": scene.metric_scale, "fps": scene.fps}
+    extras |= {k: v for k, v in (("near", scene.near_m), ("far", scene.far_m)) if v is not None}
+    transforms = _transforms(splits, extras)
     atomic_write_text(out_dir / "transforms.json", json.dumps(transforms, indent=2) + "\n")
     return CameraExports(transforms="transforms.json", colmap="colmap/sparse/0", images="images",
                          num_frames=sum(s.num_frames for _, s, _, _ in splits), metric_scale=scene.metric_scale)

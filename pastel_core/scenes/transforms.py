@@ -5,9 +5,12 @@ intrinsics ``fl_x, fl_y, cx, cy, w, h`` (per frame, else at the top level; ``cam
 with the principal point from the image's corner. Pinhole cameras only: a distortion coefficient other than
 0, or a fisheye or equirectangular ``camera_model``, is refused. ``train_filenames`` / ``val_filenames``
 give the splits when present (else every frame trains), in their listed order; ``time_id`` per frame gives
-its time (else its index in ``frames``). Images are used at their size divided by the ingest factor. The scale is unknown unless the
-file says ``"metric_scale": true`` (pastel's own exports do), and ``fps`` defaults to 30. Depth is left to
-the estimate stage. pastel's exports (``OUT/exports/``) read back through this loader.
+its time (else its index in ``frames``). Images are used at their size divided by the ingest factor.
+
+The scale is unknown unless the file says ``"metric_scale": true`` (pastel's own exports do), ``fps``
+defaults to 30, and ``near`` / ``far`` (the depth range the estimate stage's plane sweep searches; without
+them it needs SfM's points) are read when present. Depth is left to the estimate stage. pastel's exports
+(``OUT/exports/``) read back through this loader.
 """
 
 import json
@@ -124,5 +127,6 @@ def load_transforms(source: SceneSource, factor: int) -> LoadedScene:
         chosen = [by_path[n] for n in names]
         splits[name] = _split(name, [cams[i] for i in chosen], [frames[i] for i in chosen], path,
                               "metres" if metric else "scene units")
+    near, far = (float(doc[k]) if isinstance(doc.get(k), int | float) else None for k in ("near", "far"))
     return LoadedScene(source=source, factor=factor, fps=float(doc.get("fps", DEFAULT_FPS)), world_up=None,
-                       near_m=None, far_m=None, splits=splits, metric_scale=metric)
+                       near_m=near, far_m=far, splits=splits, metric_scale=metric)

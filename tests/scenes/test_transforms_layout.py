@@ -28,7 +28,7 @@ def test_an_export_ingests_back_to_the_same_cameras_and_frames(round_trip):
     scene, store, source, again = round_trip
     assert source.kind is SceneKind.TRANSFORMS
     assert set(again.splits) == {"train", "val"} and again.metric_scale == scene.metric_scale
-    assert again.fps == scene.fps
+    assert again.fps == scene.fps and (again.near_m, again.far_m) == (scene.near_m, scene.far_m)
     for name, split in again.splits.items():
         before = scene.splits[name]
         assert split.item_ids == before.item_ids and split.time_ids == before.time_ids

@@ -62,3 +62,21 @@ def test_a_dataset_job_until_estimate_exports_every_scenes_cameras(tiny_dataset,
     report = RunReport.model_validate_json((tmp_path / "out" / "a-tiny0" / "report.json").read_text())
     assert [s.name for s in report.stages] == ["ingest", "estimate"] and report.until == "estimate"
     assert (tmp_path / "out" / "summary.md").is_file()
+
+
+def test_a_run_on_its_own_exports_estimates_depth_with_the_exported_cameras(tiny_scene, tmp_path,
+                                                                            prefect_harness):
+    """The exports folder is a scene (the ``transforms`` layout): its cameras are kept, its depth estimated."""
+    from flows.reconstruct import reconstruct_scene
+    from pastel_core.artifacts.models import SceneArtifact, SceneKind
+
+    store = StoreSpec(root=tmp_path / "store")
+    reconstruct_scene(scene=tiny_scene, out=tmp_path / "a", store=store, params=preset_params("smoke"),
+                      until="estimate")
+    params = preset_params("smoke").model_copy(update={"ingest": preset_params("smoke").ingest.model_copy(
+        update={"factor": 1})})
+    report = reconstruct_scene(scene=tmp_path / "a" / "exports", out=tmp_path / "b", store=store, params=params,
+                               until="estimate")
+    scene = SceneArtifact.model_validate_json((tmp_path / "b" / "stages" / "estimate.json").read_text())
+    assert scene.source.kind is SceneKind.TRANSFORMS and report.status == "completed"
+    assert "depth" in scene.estimated and "poses" not in scene.estimated, scene.estimated

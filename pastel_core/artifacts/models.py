@@ -73,6 +73,7 @@ class SceneKind(enum.StrEnum):
     VIDEO = "video"
     IMAGES = "images"
     TRANSFORMS = "transforms"
+    COLMAP = "colmap"
 
 
 class SceneSource(BaseModel):

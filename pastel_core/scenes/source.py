@@ -15,6 +15,7 @@ from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio import kubric, llff
 from pastel_core.fileio.llff import image_files
 from pastel_core.scenes.casual import VIDEO_SUFFIXES
+from pastel_core.scenes.colmap_project import is_colmap_project
 from pastel_core.scenes.transforms import is_transforms_scene
 
 _CHUNK = 1 << 22
@@ -41,12 +42,14 @@ def detect_kind(root: Path) -> SceneKind:
         return SceneKind.NSFF
     if is_transforms_scene(root):
         return SceneKind.TRANSFORMS
+    if is_colmap_project(root):
+        return SceneKind.COLMAP
     if image_files(root):
         return SceneKind.IMAGES
     raise SceneError(root, "not a recognised scene layout (expected DyCheck iPhone: dataset.json, camera/, "
                            "splits/, rgb/; Kubric-4D: scn*_p0_v*.json, frames_p0_v*/; NSFF/LLFF: "
-                           "poses_bounds.npy, images/; nerfstudio / instant-ngp: transforms.json; a video file; or a "
-                           "folder of images)")
+                           "poses_bounds.npy, images/; nerfstudio / instant-ngp: transforms.json; a COLMAP project: "
+                           "images/, sparse/0/; a video file; or a folder of images)")
 
 
 def fingerprint_folder(root: Path) -> tuple[str, int, int]:

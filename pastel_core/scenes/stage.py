@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pastel_core.artifacts.models import SceneArtifact, SceneKind, SceneSource
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.scenes.casual import CasualConfig, load_casual
+from pastel_core.scenes.colmap_project import load_colmap_project
 from pastel_core.scenes.dycheck import DYCHECK_EVAL_FACTOR, load_dycheck
 from pastel_core.scenes.frames import LoadedScene, store_loaded_scene
 from pastel_core.scenes.kubric import KubricConfig, load_kubric
@@ -48,6 +49,8 @@ def open_scene(source: SceneSource, cfg: IngestConfig) -> LoadedScene:
         return load_nsff(source, cfg.factor)
     if source.kind is SceneKind.TRANSFORMS:
         return load_transforms(source, cfg.factor)
+    if source.kind is SceneKind.COLMAP:
+        return load_colmap_project(source, cfg.factor)
     return load_casual(source, cfg.casual)
 
 

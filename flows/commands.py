@@ -46,7 +46,8 @@ def _job(args: argparse.Namespace):
     return DatasetJobConfig(scenes_at_once=args.scenes_at_once, heavy_at_once=args.heavy_at_once,
                             heavy_limit=args.heavy_limit, only=tuple(args.only), workers=args.workers,
                             runner=args.runner or ("process" if args.workers else "thread"),
-                            dask_address=args.dask_address, ray_address=args.ray_address, until=args.until)
+                            dask_address=args.dask_address, ray_address=args.ray_address,
+                            until=getattr(args, "until", None))  # nightly has none: it scores every stage
 
 
 def _progress(args: argparse.Namespace):

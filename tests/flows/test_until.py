@@ -7,6 +7,7 @@ import json
 import pytest
 
 from flows.cli import parse_args
+from flows.commands import _job
 from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.dataset import DatasetJobConfig
@@ -45,7 +46,8 @@ def test_an_unknown_stage_is_refused_before_any_work(capsys):
     with pytest.raises(SystemExit) as stop:
         parse_args(["run", "scene", "--out", "x", "--until", "estimat"])
     assert stop.value.code == 2 and "invalid choice: 'estimat'" in capsys.readouterr().err
-    assert parse_args(["dataset", "root", "--out", "x", "--until", "fit"]).until == "fit"
+    assert _job(parse_args(["dataset", "root", "--out", "x", "--until", "fit"])).until == "fit"
+    assert _job(parse_args(["nightly", "root", "--out", "x"])).until is None  # a benchmark runs every stage
     with pytest.raises(ValueError, match="'fitt' is not a stage; the stages are ingest, estimate"):
         DatasetJobConfig(until="fitt")
 

@@ -25,12 +25,12 @@ demo: install
 	$(BIN)/pastel demo
 	$(BIN)/pastel demo --scene-preset tiny --scene-shape room --seed 4 --preset smoke
 
-# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 10 min on 2 cores).
+# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 9 min on 2 cores).
 test: install
 	$(BIN)/python -m pytest -q -m "not e2e" --durations=15
 
 # The long tier: whole pipelines at the default preset, dataset jobs on every runner, the crash matrix, the
-# deployment worker, the real videos, ablations and benchmark nights (about 31 min on 2 cores).
+# deployment worker, the real videos, ablations and benchmark nights (about 22 min on 2 cores).
 test-e2e: install
 	$(BIN)/python -m pytest -q -m e2e --durations=15
 

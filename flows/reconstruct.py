@@ -15,7 +15,7 @@ from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
-from pastel_core.stages import STAGES
+from pastel_core.stages import STAGES, require_stage
 from tasks.estimate import estimate
 from tasks.evaluate import evaluate
 from tasks.expand import expand
@@ -40,14 +40,13 @@ def reconstruct_scene(
     ``until``: the last stage to run (one of ``pastel_core.stages.STAGES``); the report covers the stages up
     to it.
     """
-    if until is not None and until not in STAGES:
-        raise ValueError(f"until={until!r}: not a stage; the stages are {', '.join(STAGES)}")
-    runner = StageRunner(store, out, heavy_limit, None if until == list(STAGES)[-1] else until)
+    runner = StageRunner(store, out, heavy_limit, None if require_stage(until) == list(STAGES)[-1] else until)
     source = None
     try:
         source = describe_scene(scene)
         ingested = runner.run("ingest", ingest, source, params.ingest, store)
-        scene_artifact = runner.run("estimate", estimate, ingested, params.estimate, store)
+        scene_artifact = runner.run("estimate", estimate, ingested, params.estimate, store,
+                                    then=runner.export_cameras)
         pano = runner.run("panorama", panorama, scene_artifact,
                           params.panorama.for_directions(params.trajectory.num_directions), store)
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)

@@ -63,8 +63,9 @@ class StageRunner:
         self.started = time.perf_counter()
         self.started_at = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
-    def run(self, stage: str, task: Task, *args: Any) -> Any:
-        """Run one stage task; returns its manifest or raises its error."""
+    def run(self, stage: str, task: Task, *args: Any, then: Callable[[Any], None] | None = None) -> Any:
+        """Run one stage task; returns its manifest or raises its error. ``then(manifest)`` runs after it,
+        also when the run stops there (``until``)."""
         logger = get_run_logger()
         start = time.perf_counter()
         with stage_times(self.heavy_limit) as times:
@@ -86,14 +87,14 @@ class StageRunner:
             compute_seconds=sum(times.compute), peak_rss_gib=times.peak_rss_gib()))
         logger.info("stage %s: %s in %.2f s", stage, "cached" if cache_hit else "completed",
                     time.perf_counter() - start)
-        if stage == "estimate":
-            self._export_cameras(manifest)
+        if then is not None:
+            then(manifest)
         if stage == self.until:
             logger.info("stopping after stage %s, as asked", stage)
             raise StopAfterStage(stage)
         return manifest
 
-    def _export_cameras(self, scene: SceneArtifact) -> None:
+    def export_cameras(self, scene: SceneArtifact) -> None:
         """``OUT/exports/``: the cameras for other tools (``pastel_core.scenes.camera_export``). A failed export
         is a warning: the reconstruction does not need it."""
         try:

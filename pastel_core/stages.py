@@ -76,6 +76,13 @@ def _sources(entry: str) -> list[Path]:
     return sorted(path.rglob("*.py"))
 
 
+def require_stage(name: str | None) -> str | None:
+    """``name`` when it is a stage (or None); else a ValueError listing the stages."""
+    if name is not None and name not in STAGES:
+        raise ValueError(f"{name!r} is not a stage; the stages are {', '.join(STAGES)}")
+    return name
+
+
 @functools.cache
 def stage_code_version(stage: str) -> str:
     """Digest of a stage's version number and the source it depends on."""

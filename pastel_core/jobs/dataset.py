@@ -13,7 +13,7 @@ from pastel_core.errors import SceneError
 from pastel_core.evaluate.table import format_metric
 from pastel_core.scenes.casual import VIDEO_SUFFIXES
 from pastel_core.scenes.source import detect_kind
-from pastel_core.stages import STAGES
+from pastel_core.stages import require_stage
 
 #: The headline metrics, in table order.
 HEADLINE = ("psnr", "ssim", "lpips", "mpsnr", "mssim", "mlpips", "beyond_psnr", "beyond_psnr_unseen")
@@ -142,12 +142,7 @@ class DatasetJobConfig(BaseModel):
     until: str | None = Field(None, description="The last stage every scene runs (e.g. estimate: cameras only); "
                                                 "None: every stage.")
 
-    @field_validator("until")
-    @classmethod
-    def _a_stage(cls, value: str | None) -> str | None:
-        if value is not None and value not in STAGES:
-            raise ValueError(f"{value!r} is not a stage; the stages are {', '.join(STAGES)}")
-        return value
+    _a_stage = field_validator("until")(require_stage)
 
     @property
     def worker_count(self) -> int:

@@ -49,6 +49,12 @@ class CameraExports(BaseModel):
 _Cameras = list[tuple[str, SplitArtifact, np.ndarray, np.ndarray]]
 
 
+def _corner_pinhole(k: np.ndarray) -> tuple[float, float, float, float]:
+    """(fx, fy, cx, cy) with the principal point from the image's corner, as nerfstudio and COLMAP measure
+    it (pastel's is from the top-left pixel's centre)."""
+    return float(k[0, 0]), float(k[1, 1]), float(k[0, 2] + 0.5), float(k[1, 2] + 0.5)
+
+
 def _split_cameras(scene: SceneArtifact, store: ArtifactStore) -> _Cameras:
     """(split name, split, cam_from_world [N, 4, 4], K [N, 3, 3]) of every split that has cameras."""
     out = []
@@ -77,11 +83,10 @@ def _transforms(splits: _Cameras, extras: dict) -> dict:
         for i, item in enumerate(split.item_ids):
             path = f"images/{name}/{item}.png"
             names.setdefault(name, []).append(path)
-            k = ks[i]
+            fx, fy, cx, cy = _corner_pinhole(ks[i])
             frames.append({
                 "file_path": path, "transform_matrix": (np.linalg.inv(poses[i]) @ _FLIP_YZ).tolist(),
-                "fl_x": float(k[0, 0]), "fl_y": float(k[1, 1]), "cx": float(k[0, 2] + 0.5),
-                "cy": float(k[1, 2] + 0.5), "w": split.width, "h": split.height,
+                "fl_x": fx, "fl_y": fy, "cx": cx, "cy": cy, "w": split.width, "h": split.height,
                 "split": name, "time_id": split.time_ids[i], "frame_index": i})
     out = {"camera_model": "OPENCV", "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, **extras, "frames": frames}
     for name in ("train", "val"):
@@ -100,8 +105,7 @@ def _write_colmap(splits: _Cameras, folder: Path) -> None:
     image_id = 0
     for name, split, poses, ks in splits:
         for i, item in enumerate(split.item_ids):
-            k = ks[i]
-            params = (float(k[0, 0]), float(k[1, 1]), float(k[0, 2] + 0.5), float(k[1, 2] + 0.5))
+            params = _corner_pinhole(ks[i])
             key = (split.width, split.height, *params)
             if key not in cameras:
                 camera_id = cameras[key] = len(cameras) + 1

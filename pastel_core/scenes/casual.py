@@ -18,7 +18,7 @@ from pastel_core.fileio.images import read_scene_rgb
 from pastel_core.fileio.llff import image_files
 from pastel_core.fileio.resample import resize_rgb
 from pastel_core.geometry.camera import intrinsics_matrix, scale_intrinsics
-from pastel_core.scenes.frames import LoadedScene, LoadedSplit
+from pastel_core.scenes.frames import DEFAULT_FPS, LoadedScene, LoadedSplit
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
 
@@ -53,7 +53,7 @@ def _decode_video(path: Path, cfg: CasualConfig) -> tuple[list[np.ndarray], list
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise SceneError(path, "OpenCV (FFmpeg) cannot open this video")
-    fps = float(cap.get(cv2.CAP_PROP_FPS)) or 30.0
+    fps = float(cap.get(cv2.CAP_PROP_FPS)) or DEFAULT_FPS
     frames, kept, index, size = [], [], 0, None
     try:
         while cfg.max_frames is None or len(frames) < cfg.max_frames:
@@ -93,7 +93,7 @@ def load_casual(source: SceneSource, cfg: CasualConfig) -> LoadedScene:
         first = read_scene_rgb(files[0])
         size = (first.shape[1], first.shape[0])
         wh = _target_size(*size, cfg)
-        fps = cfg.fps or 30.0
+        fps = cfg.fps or DEFAULT_FPS
         names = [p.stem for p in files]
 
         def read(i):

@@ -18,9 +18,9 @@ from pastel_core.errors import SceneError
 from pastel_core.fileio.images import read_scene_rgb
 from pastel_core.fileio.resample import resize_rgb
 from pastel_core.geometry.camera import scaled_image_size
-from pastel_core.scenes.frames import LoadedScene, LoadedSplit
+from pastel_core.geometry.convert import intrinsics_from_colmap
+from pastel_core.scenes.frames import DEFAULT_FPS, LoadedScene, LoadedSplit
 
-DEFAULT_FPS = 30.0
 _MODEL_FILES = ("cameras.bin", "cameras.txt")
 
 
@@ -68,8 +68,7 @@ def load_colmap_project(source: SceneSource, factor: int) -> LoadedScene:
     poses, ks, files = [], [], []
     for im in images:
         fx, fy, cx, cy = _pinhole(rec.cameras[im.camera_id], folder)
-        # corner-origin values scale with the image; then to pastel's pixel centres
-        ks.append([[fx * sx, 0.0, cx * sx - 0.5], [0.0, fy * sy, cy * sy - 0.5], [0.0, 0.0, 1.0]])
+        ks.append(intrinsics_from_colmap(fx * sx, fy * sy, cx * sx, cy * sy).numpy())  # corner values scale
         poses.append(np.vstack([im.cam_from_world().matrix(), [0.0, 0.0, 0.0, 1.0]]))
         path = root / "images" / im.name
         if not path.is_file():
@@ -85,7 +84,7 @@ def load_colmap_project(source: SceneSource, factor: int) -> LoadedScene:
     near, far = _depth_range(rec, poses)
     train = LoadedSplit(name="train", item_ids=items, time_ids=tuple(range(len(items))),
                         camera_ids=(0,) * len(items), width=width, height=height, cam_from_world=np.stack(poses),
-                        intrinsics=np.array(ks), rgb=rgb, depth_unit="scene units")
+                        intrinsics=np.stack(ks), rgb=rgb, depth_unit="scene units")
     return LoadedScene(source=source, factor=factor, fps=DEFAULT_FPS, world_up=None, near_m=near, far_m=far,
                        splits={"train": train}, metric_scale=False)
 

@@ -52,6 +52,10 @@ class LoadedSplit:
                 raise ValueError(f"split {self.name}: {what} {arr.shape}, expected {shape}")
 
 
+#: The frame rate assumed where a layout records none.
+DEFAULT_FPS = 30.0
+
+
 @dataclass(frozen=True)
 class LoadedScene:
     """A scene in pastel's conventions, as a loader found it."""

@@ -15,6 +15,7 @@ them it needs SfM's points) are read when present. Depth is left to the estimate
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -25,10 +26,9 @@ from pastel_core.fileio.images import read_scene_rgb
 from pastel_core.fileio.resample import resize_rgb
 from pastel_core.geometry.camera import scaled_image_size
 from pastel_core.geometry.convert import cam_from_world_from_opengl, intrinsics_from_nerf_transforms
-from pastel_core.scenes.frames import LoadedScene, LoadedSplit
+from pastel_core.scenes.frames import DEFAULT_FPS, LoadedScene, LoadedSplit
 
 TRANSFORMS = "transforms.json"
-DEFAULT_FPS = 30.0
 _PINHOLE_MODELS = ("OPENCV", "PINHOLE", "SIMPLE_PINHOLE")
 _DISTORTION = ("k1", "k2", "k3", "k4", "p1", "p2")
 _INTRINSICS = ("fl_x", "fl_y", "cx", "cy", "w", "h", "camera_angle_x")
@@ -58,8 +58,18 @@ def _image_path(root: Path, file_path: str) -> Path:
     return path
 
 
-def _camera(path: Path, doc: dict, frame: dict, index: int, root: Path, factor: int):
-    """(cam_from_world [4, 4], K [3, 3] at ``factor``, (w, h) at ``factor``, image path, source (w, h))."""
+class _Frame(NamedTuple):
+    """One frame of the file, in pastel's conventions at the ingest factor."""
+
+    pose: np.ndarray  # cam_from_world [4, 4]
+    k: np.ndarray  # [3, 3]
+    size: tuple[int, int]  # (w, h)
+    image: Path
+    source_size: tuple[int, int]  # the image's own (w, h)
+    time: int
+
+
+def _frame(path: Path, doc: dict, frame: dict, index: int, root: Path, factor: int) -> _Frame:
     where = f"{path} (frame {index})"
     if not isinstance(frame, dict) or "file_path" not in frame or "transform_matrix" not in frame:
         raise SceneError(where, "a frame needs 'file_path' and 'transform_matrix'")
@@ -80,30 +90,29 @@ def _camera(path: Path, doc: dict, frame: dict, index: int, root: Path, factor: 
         scaled = {k: None if get[k] is None else float(get[k]) * s
                   for k, s in (("fl_x", sx), ("fl_y", sy), ("cx", sx), ("cy", sy))}
         k = intrinsics_from_nerf_transforms(width, height, get["camera_angle_x"], **scaled).numpy()
+        time = int(frame.get("time_id", index))
     except (ValueError, TypeError, RuntimeError) as exc:
         raise SceneError(where, f"camera not readable: {exc}") from None
-    return pose, k, (width, height), image, (w, h)
+    return _Frame(pose, k, (width, height), image, (w, h), time)
 
 
-def _split(name: str, cams: list, frames: list[dict], path: Path, unit: str) -> LoadedSplit:
-    order = range(len(frames))  # as listed: frames of several cameras may share a time
-    sizes = {cams[i][2] for i in order}
+def _split(name: str, frames: list[_Frame], path: Path, unit: str) -> LoadedSplit:
+    """The split of ``frames``, as listed: frames of several cameras may share a time."""
+    sizes = {f.size for f in frames}
     if len(sizes) != 1:
         raise SceneError(path, f"split {name}: frames of several sizes {sorted(sizes)}; pastel needs one")
-    (width, height), = sizes
-    items = tuple(Path(cams[i][3]).stem for i in order)
+    ((width, height),) = sizes
+    items = tuple(f.image.stem for f in frames)
     if len(set(items)) != len(items):
         raise SceneError(path, f"split {name}: two frames share an image name; item ids must be unique")
-    images = [(cams[i][3], cams[i][4]) for i in order]
 
     def rgb(i):
-        image, source_wh = images[i]
-        return resize_rgb(read_scene_rgb(image, source_wh), (width, height))
+        return resize_rgb(read_scene_rgb(frames[i].image, frames[i].source_size), (width, height))
 
-    times = tuple(int(frames[i].get("time_id", cams[i][5])) for i in order)
-    return LoadedSplit(name=name, item_ids=items, time_ids=times, camera_ids=(0,) * len(order), width=width,
-                       height=height, cam_from_world=np.stack([cams[i][0] for i in order]),
-                       intrinsics=np.stack([cams[i][1] for i in order]), rgb=rgb, depth_unit=unit)
+    return LoadedSplit(name=name, item_ids=items, time_ids=tuple(f.time for f in frames),
+                       camera_ids=(0,) * len(frames), width=width, height=height,
+                       cam_from_world=np.stack([f.pose for f in frames]), intrinsics=np.stack([f.k for f in frames]),
+                       rgb=rgb, depth_unit=unit)
 
 
 def load_transforms(source: SceneSource, factor: int) -> LoadedScene:
@@ -111,7 +120,7 @@ def load_transforms(source: SceneSource, factor: int) -> LoadedScene:
     path = root / TRANSFORMS
     doc = _read(path)
     frames = doc["frames"]
-    cams = [(*_camera(path, doc, f, i, root, factor), i) for i, f in enumerate(frames)]
+    parsed = [_frame(path, doc, f, i, root, factor) for i, f in enumerate(frames)]
     by_path = {str(f["file_path"]): i for i, f in enumerate(frames)}
     lists = {name: doc.get(f"{name}_filenames") for name in ("train", "val")}
     if lists["train"] is None:
@@ -125,8 +134,7 @@ def load_transforms(source: SceneSource, factor: int) -> LoadedScene:
         if unknown:
             raise SceneError(path, f"{name}_filenames names {unknown[:3]}, which no frame has")
         chosen = [by_path[n] for n in names]
-        splits[name] = _split(name, [cams[i] for i in chosen], [frames[i] for i in chosen], path,
-                              "metres" if metric else "scene units")
+        splits[name] = _split(name, [parsed[i] for i in chosen], path, "metres" if metric else "scene units")
     near, far = (float(doc[k]) if isinstance(doc.get(k), int | float) else None for k in ("near", "far"))
     return LoadedScene(source=source, factor=factor, fps=float(doc.get("fps", DEFAULT_FPS)), world_up=None,
                        near_m=near, far_m=far, splits=splits, metric_scale=metric)

@@ -12,6 +12,7 @@ from prefect import flow
 
 from flows.runner import StageRunner, StopAfterStage
 from pastel_core.artifacts.report import RunReport
+from pastel_core.evaluate.holdout import holdout_config
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.params import ReconstructParams
 from pastel_core.scenes.source import describe_scene
@@ -45,7 +46,8 @@ def reconstruct_scene(
     try:
         source = describe_scene(scene)
         ingested = runner.run("ingest", ingest, source, params.ingest, store)
-        scene_artifact = runner.run("estimate", estimate, ingested, params.estimate, store,
+        held_out = holdout_config(params.evaluate.protocol, params.evaluate.holdout_every, ingested)
+        scene_artifact = runner.run("estimate", estimate, ingested, params.estimate, held_out, store,
                                     then=runner.export_cameras)
         pano = runner.run("panorama", panorama, scene_artifact,
                           params.panorama.for_directions(params.trajectory.num_directions), store)

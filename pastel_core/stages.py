@@ -53,7 +53,7 @@ _BASE = ("fileio", "geometry", "artifacts", "stages.py", "errors.py")
 
 STAGES: dict[str, StageInfo] = {info.name: info for info in (
     StageInfo("ingest", "scenes", ("scenes",) + _BASE, 1),
-    StageInfo("estimate", "estimate", ("estimate",) + _BASE, 1),
+    StageInfo("estimate", "estimate", ("estimate", "evaluate/__init__.py", "evaluate/holdout.py") + _BASE, 1),
     StageInfo("panorama", "panorama", ("panorama", "parallel.py") + _BASE, 1),
     StageInfo("trajectory", "trajectory", ("trajectory", "panorama", "parallel.py", "viz") + _BASE, 1),
     StageInfo("expand", "expand", ("expand",) + _BASE, 1),

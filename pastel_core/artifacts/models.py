@@ -91,10 +91,11 @@ class SceneSource(BaseModel):
 
 
 class SplitArtifact(BaseModel):
-    """One split of a scene (train, val or beyond) in pastel's conventions."""
+    """One split of a scene (train, val, beyond or holdout) in pastel's conventions."""
 
     model_config = _FROZEN
-    name: str = Field(description="Split name: train, val or beyond.")
+    name: str = Field(description="Split name: train, val, beyond, or holdout (input frames held out of "
+                                  "training, evaluation/holdout.py).")
     item_ids: tuple[str, ...] = Field(description="Dataset frame names, in array order.")
     time_ids: tuple[int, ...] = Field(description="Integer time index t of each frame.")
     camera_ids: tuple[int, ...] = Field(description="Physical camera of each frame (DyCheck: 0 train, 1-2 val).")
@@ -120,6 +121,17 @@ class SplitArtifact(BaseModel):
         """Index of the frame whose time is nearest to ``t`` (the first of a tie)."""
         return min(range(len(self.time_ids)), key=lambda i: abs(self.time_ids[i] - t))
 
+    def frame_position(self, t: int) -> float:
+        """Where time ``t`` falls among the split's frames: the index of a frame at ``t``; between two frames
+        (times increasing), the fraction of the way from one to the next; else the nearest frame's index."""
+        if t in self.time_ids:
+            return float(self.time_ids.index(t))
+        times = self.time_ids
+        if all(a < b for a, b in zip(times, times[1:], strict=False)) and times[0] < t < times[-1]:
+            hi = next(i for i, s in enumerate(times) if s > t)
+            return hi - 1 + (t - times[hi - 1]) / (times[hi] - times[hi - 1])
+        return float(self.nearest_frame(t))
+
 
 class IngestStats(BaseModel):
     """Counts and fractions measured while ingesting."""
@@ -128,6 +140,8 @@ class IngestStats(BaseModel):
     num_train: int = Field(ge=0, description="Training frames ingested.")
     num_val: int = Field(ge=0, description="Validation frames ingested.")
     num_beyond: int = Field(ge=0, description="Beyond-view frames ingested (synthetic scenes only).")
+    num_holdout: int = Field(0, ge=0, description="Input frames held out of training for evaluation (the "
+                                                  "holdout protocol; moved out of num_train).")
     depth_valid_fraction: float | None = Field(None, ge=0, le=1,
                                                description="Fraction of training pixels with depth.")
     dynamic_fraction: float | None = Field(None, ge=0, le=1,

@@ -1,7 +1,8 @@
 """Multi-view depth without a network: a plane sweep over neighbouring frames,
 completed with the structure-from-motion points.
 
-For reference frame i and sources i +- 3, i +- 6 (those that exist):
+For reference frame i and sources i +- 3, i +- 6 (those that exist; past a
+held-out frame, the next one out):
 
 1. ``num_planes`` fronto-parallel planes in the reference camera, evenly
    spaced in inverse depth between ``near`` and ``far`` (from the sparse SfM
@@ -63,13 +64,27 @@ def depth_range(sparse_z: list[np.ndarray]) -> tuple[float, float]:
     return float(np.percentile(z, 2) / 1.5), float(np.percentile(z, 98) * 1.5)
 
 
-def plane_sweep(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray, i: int, near: float, far: float,
-                cfg: PlaneSweepConfig) -> tuple[np.ndarray, np.ndarray]:
-    """``(depth [H, W], best ZNCC [H, W])`` of frame i from its neighbours."""
-    count, height, width = rgb.shape[:3]
-    sources = [i + o for o in cfg.source_offsets if 0 <= i + o < count]
+def source_frames(i: int, count: int, offsets: tuple[int, ...], excluded: frozenset[int] = frozenset()) -> list[int]:
+    """The sources of reference frame ``i``: ``i + offset`` for each offset, stepping further out in the
+    offset's direction past ``excluded`` frames (the held-out ones); the nearest allowed neighbours when no
+    offset lands inside the clip."""
+    def step_out(j: int, direction: int) -> int | None:
+        while 0 <= j < count and j in excluded:
+            j += direction
+        return j if 0 <= j < count else None
+
+    sources = [step_out(i + o, 1 if o > 0 else -1) for o in offsets if o != 0]
+    sources = list(dict.fromkeys(j for j in sources if j is not None and j != i))
     if not sources:
-        sources = [j for j in (i - 1, i + 1) if 0 <= j < count]
+        sources = [j for j in (step_out(i - 1, -1), step_out(i + 1, 1)) if j is not None]
+    return sources
+
+
+def plane_sweep(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray, i: int, near: float, far: float,
+                cfg: PlaneSweepConfig, excluded: frozenset[int] = frozenset()) -> tuple[np.ndarray, np.ndarray]:
+    """``(depth [H, W], best ZNCC [H, W])`` of frame i from its neighbours (never an ``excluded`` one)."""
+    count, height, width = rgb.shape[:3]
+    sources = source_frames(i, count, cfg.source_offsets, excluded)
     ref = _grey(rgb[i])
     inv_depths = np.linspace(1.0 / near, 1.0 / far, cfg.num_planes)
     K_ref_inv = np.linalg.inv(K[i])
@@ -120,8 +135,12 @@ def fill_depth(depth: np.ndarray, weight: np.ndarray, max_sigma: float = 64.0) -
 
 def multiview_depth(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
                     sparse: list[tuple[np.ndarray, np.ndarray]] | None, cfg: PlaneSweepConfig,
-                    progress=None, near_far: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    progress=None, near_far: tuple[float, float] | None = None,
+                    excluded: frozenset[int] = frozenset()) -> tuple[np.ndarray, np.ndarray]:
     """``(depth [T, H, W] float32 in the poses' units, confident [T, H, W] bool)`` for every frame.
+
+    No frame's depth matches against an ``excluded`` frame (the held-out frames of the holdout protocol):
+    their own depth comes from the other frames, and they shape nobody else's.
 
     The sweep's range comes from the sparse SfM depths, or from ``near_far`` (a dataset's bounds, as
     LLFF's ``poses_bounds.npy`` has) when there are no sparse points (``sparse=None``).
@@ -137,7 +156,7 @@ def multiview_depth(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
     depth = np.zeros((count, height, width), np.float32)
     confident = np.zeros((count, height, width), bool)
     for i in range(count):
-        swept, score = plane_sweep(rgb, K, cam_from_world, i, near, far, cfg)
+        swept, score = plane_sweep(rgb, K, cam_from_world, i, near, far, cfg, excluded)
         weight = (score >= cfg.min_zncc).astype(np.float32)
         sweep = np.where(weight > 0, swept, 0.0)
         uv, z = sparse[i]

@@ -25,6 +25,7 @@ from pastel_core.estimate.learned_depth import LearnedDepth, align_video, metric
 from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
 from pastel_core.estimate.rotation import rotation_only_poses
+from pastel_core.evaluate.holdout import HoldoutConfig, holdout_indices, split_holdout
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.stages import Progress
 
@@ -106,9 +107,22 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
                                     "estimated": estimated, "metric_scale": False, "stats": stats})
 
 
-def estimate_stage(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore,
+def estimate_stage(scene: SceneArtifact, cfg: EstimateConfig, holdout_cfg: HoldoutConfig, store: ArtifactStore,
                    progress: Progress | None = None) -> SceneArtifact:
-    """The scene with cameras, depth and dynamic masks present for its training split."""
+    """The scene with cameras, depth and dynamic masks present for its training split.
+
+    With ``holdout_cfg.every`` (the holdout protocol, ``evaluate/holdout.py``), those frames are moved into
+    the ``holdout`` split at the end, with their cameras and masks; no training frame's plane-sweep depth
+    matched against them.
+    """
+    every = holdout_cfg.every
+    held = () if every is None else holdout_indices(scene.splits["train"].num_frames, every)
+    completed = _complete(scene, cfg, store, progress, frozenset(held))
+    return completed if every is None else split_holdout(completed, every, store)
+
+
+def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, progress: Progress | None,
+              held: frozenset[int]) -> SceneArtifact:
     train = scene.splits["train"]
     estimated = dict(scene.estimated)
     updates: dict[str, object] = {}
@@ -188,7 +202,7 @@ def estimate_stage(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
         pose_ref = updates.get("cam_from_world", train.cam_from_world)
         k_ref = updates.get("intrinsics", train.intrinsics)
         depth, confident = multiview_depth(np.asarray(rgb), store.get_array(k_ref), store.get_array(pose_ref),
-                                           sparse, cfg.planesweep, progress, near_far=near_far)
+                                           sparse, cfg.planesweep, progress, near_far=near_far, excluded=held)
         unit = "metres" if metric else "SfM scene units"
         depth_ref = updates["depth_m"] = store.put_array(depth, f"z-depth float32 [N, H, W], {unit}, plane sweep")
         estimated["depth"] = f"planesweep ({confident.mean():.0%} confident, rest filled)"

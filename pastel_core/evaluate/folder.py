@@ -13,6 +13,7 @@ import numpy as np
 from pastel_core.artifacts.evaluate import SplitScore
 from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.errors import ArtifactError, SceneError
+from pastel_core.evaluate.holdout import resolve_protocol
 from pastel_core.evaluate.protocols import get_protocol
 from pastel_core.evaluate.stage import EvaluateConfig, Truth, lpips_or_reason, score_split
 from pastel_core.evaluate.table import metric_table
@@ -53,7 +54,7 @@ def evaluate_folder(pred_dir: Path, scene: SceneArtifact, split: str, cfg: Evalu
         raise SceneError(Path(scene.source.root), f"no '{split}' split with images to evaluate against")
     s = scene.splits[split]
     pred = read_predictions(pred_dir, s.num_frames, s.width, s.height)
-    protocol = get_protocol(cfg.protocol)
+    protocol = get_protocol(resolve_protocol(cfg.protocol, scene))
     model, reason = lpips_or_reason(cfg)
     method = Path(pred_dir).name
     score: SplitScore = score_split(method, s, pred, Truth.load(s, store), protocol, model, cfg, store)

@@ -6,6 +6,9 @@
 * ``som``: as dycheck, at factor 1 (720 x 960).
 * ``cognvs``: at the given resolution, unmasked; scikit-image's 7 x 7 uniform
   SSIM with sample covariance; non-spatial AlexNet LPIPS.
+* ``holdout``: input frames held out of training (``holdout.py``), at the
+  input's resolution, unmasked, with DyCheck's SSIM and LPIPS; each also over
+  the static region (outside the frame's dynamic mask).
 
 Every number is per frame first, then the mean over a split's frames (a
 scene), then the mean over scenes. A metric that cannot be computed (no
@@ -17,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pastel_core.evaluate.holdout import CAVEAT
 from pastel_core.evaluate.lpips import AlexLpips, lpips
 from pastel_core.evaluate.metrics import covered_windows, psnr, ssim, ssim_map
 
@@ -37,6 +41,8 @@ PROTOCOLS = {
     "som": Protocol("som", 1, True, "gaussian11", True, "Shape of Motion: as dycheck at 1x"),
     "cognvs": Protocol("cognvs", None, False, "uniform7", False,
                        "CogNVS: unmasked, scikit-image 7x7 uniform SSIM, non-spatial AlexNet LPIPS"),
+    "holdout": Protocol("holdout", None, False, "gaussian11", True,
+                        f"every k-th input frame held out of training, full image and static region; {CAVEAT}"),
 }
 DYCHECK_KEYS = ("psnr", "ssim", "lpips", "mpsnr", "mssim", "mlpips")
 
@@ -59,9 +65,10 @@ def region_ssim(pred: np.ndarray, gt: np.ndarray, region: np.ndarray) -> float |
 
 
 def frame_metrics(pred: np.ndarray, gt: np.ndarray, protocol: Protocol, covisible: np.ndarray | None = None,
-                  region: np.ndarray | None = None, region_name: str = "unseen",
+                  regions: dict[str, np.ndarray] | None = None,
                   lpips_model: AlexLpips | None = None) -> dict[str, float | None]:
-    """One frame's metrics: full image, covisibility-masked (dycheck, som) and restricted to ``region``."""
+    """One frame's metrics: full image, covisibility-masked (dycheck, som) and restricted to each of
+    ``regions`` (name -> bool mask: ``psnr_<name>``, ...)."""
     out: dict[str, float | None] = {
         "psnr": _finite(psnr(pred, gt)), "ssim": ssim(pred, gt, window=protocol.ssim_window),
         "lpips": None if lpips_model is None else lpips(lpips_model, pred, gt, spatial=protocol.lpips_spatial)}
@@ -69,7 +76,7 @@ def frame_metrics(pred: np.ndarray, gt: np.ndarray, protocol: Protocol, covisibl
         out["mpsnr"] = _finite(psnr(pred, gt, covisible)) if covisible.any() else None
         out["mssim"] = ssim(pred, gt, covisible)  # the quirk: 1.0 where no window holds a covisible pixel
         out["mlpips"] = None if lpips_model is None else lpips(lpips_model, pred, gt, covisible)
-    if region is not None:
+    for region_name, region in (regions or {}).items():
         has = bool(region.any())
         out[f"psnr_{region_name}"] = _finite(psnr(pred, gt, region)) if has else None
         out[f"ssim_{region_name}"] = region_ssim(pred, gt, region) if has else None

@@ -7,12 +7,16 @@ named protocol (``protocols.py``), with per-frame error maps and DyCheck's
 * ``beyond`` (synthetic scenes): the same, plus the metrics restricted to the
   surface no training frame saw (the generator's ``unseen`` mask), which the
   real benchmarks cannot measure. Any split with an ``unseen`` mask gets them.
+* ``holdout`` (scenes without evaluation views, ``holdout.py``): the input
+  frames held out of training, full image and over the static region (outside
+  their dynamic masks). Any split with dynamic masks gets the static metrics.
 """
 
 import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -23,6 +27,7 @@ from pastel_core.artifacts.gaussians import RenderArtifact
 from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.errors import StageError
+from pastel_core.evaluate.holdout import resolve_protocol
 from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, load_lpips
 from pastel_core.evaluate.protocols import DYCHECK_KEYS, Protocol, frame_metrics, get_protocol, mean_metrics
 from pastel_core.evaluate.table import metric_table
@@ -34,8 +39,14 @@ class EvaluateConfig(BaseModel):
     """Evaluation: protocol, splits and the LPIPS weight files."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    protocol: str = Field("dycheck", description="dycheck | som | cognvs.")
-    splits: tuple[str, ...] = Field(("val", "beyond"), description="Splits to evaluate, where the scene has them.")
+    protocol: Literal["auto", "dycheck", "som", "cognvs", "holdout"] = Field(
+        "auto", description="auto (dycheck for a scene with val or beyond views, else holdout) | dycheck | som | "
+                            "cognvs | holdout (every holdout_every-th input frame left out of training and "
+                            "scored; docs/evaluation.md).")
+    holdout_every: int = Field(8, ge=2, description="The holdout protocol's stride: every k-th input frame is "
+                                                    "held out.")
+    splits: tuple[str, ...] = Field(("val", "beyond", "holdout"),
+                                    description="Splits to evaluate, where the scene has them.")
     lpips_alexnet: Path | None = Field(
         None, description="torchvision alexnet-owt-7be5be79.pth (default: $TORCH_HOME/hub/checkpoints/).")
     lpips_linear: Path | None = Field(
@@ -63,12 +74,17 @@ class Truth:
 
     rgb: np.ndarray  # uint8 [N, H, W, 3]
     covisible: np.ndarray | None  # bool [N, H, W]
-    unseen: np.ndarray | None  # bool [N, H, W]
+    regions: dict[str, np.ndarray]  # name -> bool [N, H, W]: unseen, static
 
     @staticmethod
     def load(split: SplitArtifact, store: ArtifactStore) -> "Truth":
-        return Truth(store.get_array(split.rgb), None if split.covisible is None else store.get_array(split.covisible),
-                     None if split.unseen is None else store.get_array(split.unseen))
+        regions = {}
+        if split.unseen is not None:
+            regions["unseen"] = store.get_array(split.unseen)
+        if split.dynamic_mask is not None:
+            regions["static"] = ~store.get_array(split.dynamic_mask)
+        return Truth(store.get_array(split.rgb),
+                     None if split.covisible is None else store.get_array(split.covisible), regions)
 
 
 def score_split(method: str, split: SplitArtifact, pred: np.ndarray, truth: Truth, protocol: Protocol,
@@ -78,8 +94,8 @@ def score_split(method: str, split: SplitArtifact, pred: np.ndarray, truth: Trut
     frames = []
     for i, item in enumerate(split.item_ids):
         covisible = None if truth.covisible is None else truth.covisible[i]
-        unseen = None if truth.unseen is None else truth.unseen[i]
-        metrics = frame_metrics(pred[i], truth.rgb[i], protocol, covisible, unseen, "unseen", model)
+        regions = {name: mask[i] for name, mask in truth.regions.items()}
+        metrics = frame_metrics(pred[i], truth.rgb[i], protocol, covisible, regions, model)
         png = store.put_bytes(error_map_png(pred[i], truth.rgb[i], cfg.error_map_max), MediaType.PNG,
                               f"error map {item}")
         frames.append(FrameScore(item_id=item, time_id=split.time_ids[i], camera_id=split.camera_ids[i],
@@ -99,7 +115,7 @@ def evaluate_stage(scene: SceneArtifact, rendered: RenderArtifact | None, filled
     if rendered is None and filled is None:
         raise StageError(f"scene {scene.source.name}: nothing to evaluate (neither renders nor prior fills given)")
     start = time.perf_counter()
-    protocol = get_protocol(cfg.protocol)
+    protocol = get_protocol(resolve_protocol(cfg.protocol, scene))
     model, reason = lpips_or_reason(cfg)
     # method -> split -> (predictions, their store ref when the render stage stored them)
     methods: dict[str, dict[str, tuple[np.ndarray, ArtifactRef | None]]] = {}

@@ -1,6 +1,7 @@
 """The metric table in the layout of the paper's Table 1 (Markdown)."""
 
 from pastel_core.artifacts.evaluate import SplitScore
+from pastel_core.evaluate.holdout import CAVEAT, HOLDOUT
 from pastel_core.evaluate.protocols import Protocol
 
 #: Columns of each split's table: (label, metric key), as in the paper's Table 1.
@@ -9,14 +10,16 @@ SPLIT_COLUMNS = {
             ("mLPIPS", "mlpips")),
     "beyond": (("PSNR", "psnr"), ("SSIM", "ssim"), ("LPIPS", "lpips"), ("PSNR unseen", "psnr_unseen"),
                ("SSIM unseen", "ssim_unseen"), ("LPIPS unseen", "lpips_unseen")),
+    HOLDOUT: (("PSNR", "psnr"), ("SSIM", "ssim"), ("LPIPS", "lpips"), ("PSNR static", "psnr_static"),
+              ("SSIM static", "ssim_static"), ("LPIPS static", "lpips_static")),
 }
 
 
 def metric_order(keys) -> list[str]:
-    """Metric keys as the tables order them: the val columns, then each other split's (``<split>_<key>``),
-    then anything else by name."""
+    """Metric keys as the tables order them: the val columns, then the other splits' own, then each other
+    split's (``<split>_<key>``), then anything else by name."""
     order = [k for _, k in SPLIT_COLUMNS["val"]]
-    order += [k for _, k in SPLIT_COLUMNS["beyond"] if k not in order]
+    order += [k for split in SPLIT_COLUMNS for _, k in SPLIT_COLUMNS[split] if k not in order]
     order += [f"{split}_{k}" for split, columns in SPLIT_COLUMNS.items() if split != "val" for _, k in columns]
     rank = {k: i for i, k in enumerate(order)}
     return sorted(keys, key=lambda k: (rank.get(k, len(rank)), k))
@@ -43,7 +46,7 @@ def metric_table(scene: str, protocol: Protocol, scores: list[SplitScore], lpips
     """One table per split, one row per method, columns as in the paper's Table 1."""
     lines = [f"### {scene}: protocol `{protocol.name}` ({protocol.description})", ""]
     if not scores:
-        return "\n".join(lines + ["No evaluation views: the scene has no val or beyond split with images."])
+        return "\n".join(lines + ["No evaluation views: the scene has no val, beyond or holdout split with images."])
     for split, rows, columns in split_tables(scores):
         lines += [f"**{split}** ({len(rows[0].frames)} frames, {rows[0].width}x{rows[0].height})", "",
                   "| Method | " + " | ".join(c[0] for c in columns) + " |", "|---|" + "---|" * len(columns)]
@@ -51,6 +54,8 @@ def metric_table(scene: str, protocol: Protocol, scores: list[SplitScore], lpips
                   for s in rows]
         lines.append("")
     lines.append("PSNR in dB and SSIM: higher is better; LPIPS: lower is better.")
+    if any(s.split == HOLDOUT for s in scores):
+        lines.append(f"{HOLDOUT}: {CAVEAT}.")
     if lpips_reason:
         lines.append(f"LPIPS unavailable: {lpips_reason}")
     return "\n".join(lines)

@@ -17,7 +17,8 @@ from pastel_core.jobs.paper import PUBLISHED
 
 #: Allowed worsening before a metric is flagged: dB for PSNR, absolute for SSIM and LPIPS.
 DEFAULT_TOLERANCE: dict[str, float] = {
-    "psnr": 0.2, "mpsnr": 0.2, "beyond_psnr": 0.2, "beyond_psnr_unseen": 0.2,
+    "psnr": 0.2, "mpsnr": 0.2, "beyond_psnr": 0.2, "beyond_psnr_unseen": 0.2, "holdout_psnr": 0.2,
+    "holdout_psnr_static": 0.2,
     "ssim": 0.01, "mssim": 0.01, "lpips": 0.01, "mlpips": 0.01,
 }
 

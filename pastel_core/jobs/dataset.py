@@ -16,7 +16,8 @@ from pastel_core.scenes.source import detect_kind
 from pastel_core.stages import require_stage
 
 #: The headline metrics, in table order.
-HEADLINE = ("psnr", "ssim", "lpips", "mpsnr", "mssim", "mlpips", "beyond_psnr", "beyond_psnr_unseen")
+HEADLINE = ("psnr", "ssim", "lpips", "mpsnr", "mssim", "mlpips", "beyond_psnr", "beyond_psnr_unseen",
+            "holdout_psnr", "holdout_psnr_static")
 #: Metrics where lower is better.
 LOWER_IS_BETTER = frozenset({"lpips", "mlpips", "beyond_lpips", "beyond_lpips_unseen"})
 

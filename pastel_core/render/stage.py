@@ -1,9 +1,12 @@
 """Stage 6c, ``render``: the 4D scene's outputs.
 
-* The evaluation views (val, and the synthetic ``beyond`` views) rendered at
+* The evaluation views (val, the synthetic ``beyond`` views, the held-out
+  input frames of the holdout protocol) rendered at
   their times, by the fitted scene and by the refined one, in the layout the
-  evaluator reads (uint8 [N, H, W, 3], split order); the time of a view is
-  that of the nearest training frame. Where no Gaussian covers a pixel, the
+  evaluator reads (uint8 [N, H, W, 3], split order); a view at a training
+  frame's time is rendered at that frame, one between two training frames (a
+  held-out frame) with the motion interpolated between them, any other at
+  the nearest training frame. Where no Gaussian covers a pixel, the
   inpainted panorama shows through (``background.py``; off with
   ``panorama_background=False``).
 * Every trajectory rendered to an MP4, for people to watch.
@@ -35,7 +38,8 @@ class RenderConfig(BaseModel):
     """Renders and exports of the 4D scene."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    splits: tuple[str, ...] = Field(("val", "beyond"), description="Evaluation splits to render, where present.")
+    splits: tuple[str, ...] = Field(("val", "beyond", "holdout"),
+                                    description="Evaluation splits to render, where present.")
     export_frames: tuple[int, ...] = Field((), description="Training frames to export as 3DGS PLY, besides the "
                                                            "canonical one.")
     video_fps: float = Field(10.0, gt=0, description="Frame rate of the trajectory MP4s.")
@@ -44,7 +48,7 @@ class RenderConfig(BaseModel):
                                                         "pixel (background.py); False: black.")
 
 
-def render_view(model: GaussianScene, t: int, cam_from_world: torch.Tensor, K: torch.Tensor, width: int, height: int,
+def render_view(model: GaussianScene, t: float, cam_from_world: torch.Tensor, K: torch.Tensor, width: int, height: int,
                 background: PanoramaBackground | None) -> np.ndarray:
     """uint8 [H, W, 3] of one view, over the panorama background when one is given."""
     out = model.render(t, cam_from_world[None], K[None], width, height)
@@ -62,7 +66,7 @@ def render_split(model: GaussianScene, split: SplitArtifact, train: SplitArtifac
     out = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
     with torch.no_grad():
         for i, t in enumerate(split.time_ids):
-            out[i] = render_view(model, train.nearest_frame(t), cams[i], Ks[i], split.width, split.height,
+            out[i] = render_view(model, train.frame_position(t), cams[i], Ks[i], split.width, split.height,
                                  background)
     return out
 

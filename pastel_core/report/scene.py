@@ -19,6 +19,7 @@ from pastel_core.artifacts.models import SceneArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
+from pastel_core.evaluate.holdout import CAVEAT, HOLDOUT
 from pastel_core.evaluate.table import format_metric, metric_order, split_tables
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.video import read_video
@@ -174,8 +175,8 @@ def _evaluation(run: RunFolder, media: MediaFolder) -> tuple[Section, list[dict]
     scene = run.manifest("estimate", SceneArtifact)
     if scores is None or scene is None:
         return Section(missing=_absent(run, "evaluate")), [], {}
-    section = Section(missing=None if scores.splits else "the scene has no evaluation views (no val or beyond "
-                                                         "split with images)")
+    section = Section(missing=None if scores.splits else "the scene has no evaluation views (no val, beyond or "
+                                                         "holdout split with images)")
     for score in scores.splits:
         if score.method == scores.primary:
             section.rows.append({"split": score.split, "method": score.method,
@@ -183,7 +184,8 @@ def _evaluation(run: RunFolder, media: MediaFolder) -> tuple[Section, list[dict]
     tables = []
     for split, rows, columns in split_tables(scores.splits):
         tables.append({"split": split, "columns": [label for label, _ in columns],
-                       "caption": f"{split}: {len(rows[0].frames)} frames, {rows[0].width}x{rows[0].height} px",
+                       "caption": f"{split}: {len(rows[0].frames)} frames, {rows[0].width}x{rows[0].height} px"
+                                  + (f" ({CAVEAT})" if split == HOLDOUT else ""),
                        "rows": [{"method": s.method, "primary": s.method == scores.primary,
                                  "cells": [Metric(k, s.mean.get(k), format_metric(s.mean.get(k), k))
                                            for _, k in columns]} for s in rows]})

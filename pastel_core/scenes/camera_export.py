@@ -13,7 +13,9 @@
   image size and intrinsics, one image per frame named ``<split>/<item id>.png`` (the image folder is
   ``images/``), ``cam_from_world`` in OpenCV axes as pastel's, no 3D points.
 
-Poses are in pastel's world: metres, or the scene's units when ``metric_scale`` is false.
+Poses are in pastel's world: metres, or the scene's units when ``metric_scale`` is false. The frames the
+holdout protocol keeps out of training are input frames like the others and are exported with them, in
+``train``.
 """
 
 import json
@@ -27,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.models import SceneArtifact, SplitArtifact
 from pastel_core.errors import ArtifactError
+from pastel_core.evaluate.holdout import HOLDOUT, rejoin_holdout
 from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.images import write_png
 from pastel_core.fileio.store import ArtifactStore
@@ -58,7 +61,9 @@ def _corner_pinhole(k: np.ndarray) -> tuple[float, float, float, float]:
 def _split_cameras(scene: SceneArtifact, store: ArtifactStore) -> _Cameras:
     """(split name, split, cam_from_world [N, 4, 4], K [N, 3, 3]) of every split that has cameras."""
     out = []
-    for name, split in scene.splits.items():
+    splits = {name: s for name, s in scene.splits.items() if name != HOLDOUT}
+    splits["train"] = rejoin_holdout(scene, store)  # held-out frames are input frames, with cameras as theirs
+    for name, split in splits.items():
         if split.cam_from_world is None or split.intrinsics is None:
             continue
         poses, ks = store.get_array(split.cam_from_world), store.get_array(split.intrinsics)

@@ -6,6 +6,7 @@ import pytest
 from pastel_core.errors import BackendError
 from pastel_core.estimate.learned_depth import LearnedDepth, align_video, fit_disparity, metric_scale
 from pastel_core.estimate.stage import EstimateConfig, estimate_stage
+from pastel_core.evaluate.holdout import HoldoutConfig
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.casual import CasualConfig
 from pastel_core.scenes.source import describe_scene
@@ -73,7 +74,7 @@ def test_stage_with_learned_depth(demo_train, tiny_model, tmp_path):
     frames = export.export_images(demo_train["root"], tmp_path / "frames")
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     scene = ingest_stage(describe_scene(frames), IngestConfig(casual=CasualConfig(max_frames=16)), store)
-    out = estimate_stage(scene, EstimateConfig(depth="learned", depth_model_dir=tiny_model), store)
+    out = estimate_stage(scene, EstimateConfig(depth="learned", depth_model_dir=tiny_model), HoldoutConfig(), store)
     assert out.estimated["depth"] == "learned (depth-anything-tiny, relative, aligned to SfM)"
     depth = store.get_array(out.splits["train"].depth_m)
     assert depth.shape == (16, 120, 160) and (depth > 0).all() and not out.metric_scale

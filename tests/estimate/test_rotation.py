@@ -10,6 +10,7 @@ import torch
 from pastel_core.errors import StageError
 from pastel_core.estimate.rotation import project_to_rotation, rotation_only_poses
 from pastel_core.estimate.stage import EstimateConfig, estimate_stage
+from pastel_core.evaluate.holdout import HoldoutConfig
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.geometry.camera import intrinsics_matrix
@@ -58,7 +59,7 @@ def test_the_cockatoo_video_falls_back_to_a_rotating_camera(tmp_path):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     cfg = IngestConfig(casual=CasualConfig(frame_step=10, max_frames=16, max_side_px=240))
     scene = ingest_stage(describe_scene(DATA / "video" / "cockatoo.mp4"), cfg, store)
-    out = estimate_stage(scene, EstimateConfig(), store)
+    out = estimate_stage(scene, EstimateConfig(), HoldoutConfig(), store)
     assert out.estimated["poses"].startswith("rotation-only fallback (structure from motion registered")
     assert out.estimated["depth"] == "constant (rotation only)" and not out.metric_scale
     train = out.splits["train"]

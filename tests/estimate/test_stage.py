@@ -6,6 +6,7 @@ import pytest
 from pastel_core.errors import StageError
 from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
 from pastel_core.estimate.stage import EstimateConfig, estimate_stage
+from pastel_core.evaluate.holdout import HoldoutConfig, rejoin_holdout
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.casual import CasualConfig
 from pastel_core.scenes.source import describe_scene
@@ -20,12 +21,12 @@ def _ingest(path, tmp_path, factor=1):
 
 def test_a_complete_scene_comes_out_unchanged(tiny_ingested):
     scene, store = tiny_ingested
-    assert estimate_stage(scene, EstimateConfig(), store) is scene
+    assert estimate_stage(scene, EstimateConfig(), HoldoutConfig(), store) is scene
 
 
 def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
     scene, store = tiny_ingested
-    out = estimate_stage(scene, EstimateConfig(dynamic_mask="flow"), store)
+    out = estimate_stage(scene, EstimateConfig(dynamic_mask="flow"), HoldoutConfig(), store)
     assert out.estimated == {"dynamic_mask": "flow-dis"}
     train = out.splits["train"]
     assert train.dynamic_mask != scene.splits["train"].dynamic_mask
@@ -38,7 +39,7 @@ def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
 def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_path):
     kubric = export.export_kubric(demo_train["root"], tmp_path / "scn00001")
     scene, store = _ingest(kubric, tmp_path)
-    out = estimate_stage(scene, EstimateConfig(poses="colmap"), store)
+    out = estimate_stage(scene, EstimateConfig(poses="colmap"), HoldoutConfig(), store)
     assert out.metric_scale and "scaled" in out.estimated["poses"] and "colmap (48/48 registered" in out.estimated[
         "poses"]
     err = trajectory_error(store.get_array(out.splits["train"].cam_from_world), demo_train["cam_from_world"])
@@ -47,21 +48,31 @@ def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_pa
 
 @pytest.fixture(scope="module")
 def estimated_video(demo_train, tmp_path_factory):
-    """The demo scene's first 16 frames as a plain image sequence, everything estimated (once per module)."""
+    """The demo scene's first 16 frames as a plain image sequence, everything estimated, frames 4 and 12 held
+    out as the holdout protocol does (once per module)."""
     tmp_path = tmp_path_factory.mktemp("video")
     images = export.export_images(demo_train["root"], tmp_path / "frames")
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     scene = ingest_stage(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
-    return scene, estimate_stage(scene, EstimateConfig(), store), store
+    return scene, estimate_stage(scene, EstimateConfig(), HoldoutConfig(every=8), store), store
 
 
 def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     scene, out, store = estimated_video
     with pytest.raises(StageError, match="poses='dataset' but the dataset has no camera poses"):
-        estimate_stage(scene, EstimateConfig(poses="dataset"), store)
+        estimate_stage(scene, EstimateConfig(poses="dataset"), HoldoutConfig(), store)
     assert set(out.estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"} and not out.metric_scale
-    assert out.estimated["poses"].startswith("colmap (16/16 registered")
-    train = out.splits["train"]
+    assert out.estimated["poses"].startswith("colmap (16/16 registered")  # the held-out frames too
+    names = scene.splits["train"].item_ids
+    held = out.splits["holdout"]
+    assert held.item_ids == (names[4], names[12]) and held.time_ids == (4, 12)
+    assert out.splits["train"].item_ids == tuple(n for i, n in enumerate(names) if i not in (4, 12))
+    assert (out.stats.num_train, out.stats.num_holdout) == (14, 2)
+    train = rejoin_holdout(out, store)  # every input frame again, in time order
+    assert train.item_ids == names
+    for key in ("rgb", "cam_from_world", "dynamic_mask"):
+        whole, part = store.get_array(getattr(train, key)), store.get_array(getattr(held, key))
+        np.testing.assert_array_equal(whole[[4, 12]], part)
     poses = store.get_array(train.cam_from_world)
     err = trajectory_error(poses, demo_train["cam_from_world"][:16])
     assert err.ate_fraction < 0.02, err
@@ -82,7 +93,7 @@ def test_fully_estimated_masks_find_the_moving_object(estimated_video, demo_trai
     """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth. Strict: when the
     chain improves enough, this test fails until the xfail is removed."""
     _, out, store = estimated_video
-    masks = store.get_array(out.splits["train"].dynamic_mask)
+    masks = store.get_array(rejoin_holdout(out, store).dynamic_mask)
     assert iou(masks, demo_train["mask"][:16]) >= 0.6
 
 
@@ -93,4 +104,4 @@ def test_dataset_masks_required_but_absent(demo_train, tmp_path):
     no_masks = scene.model_copy(update={"splits": {"train": scene.splits["train"].model_copy(
         update={"dynamic_mask": None})}})
     with pytest.raises(StageError, match="dynamic_mask='dataset' but the dataset has none"):
-        estimate_stage(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), store)
+        estimate_stage(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), HoldoutConfig(), store)

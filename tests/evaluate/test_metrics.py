@@ -117,7 +117,7 @@ def test_frame_metrics_and_means(distorted):
     covisible = np.zeros(gt.shape[:2], bool)
     covisible[:, :320] = True
     unseen = ~covisible
-    frame = frame_metrics(pred, gt, get_protocol("dycheck"), covisible, unseen)
+    frame = frame_metrics(pred, gt, get_protocol("dycheck"), covisible, {"unseen": unseen})
     assert frame["lpips"] is None and frame["mlpips"] is None  # no weights given: unavailable, not a number
     assert frame["mpsnr"] == pytest.approx(psnr(pred, gt, covisible))
     assert frame["ssim_unseen"] == pytest.approx(region_ssim(pred, gt, unseen))

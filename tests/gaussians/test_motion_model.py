@@ -114,3 +114,23 @@ def test_kmeans_separates_clusters():
                      ([0.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0])])
     centres = kmeans(pts, 3)
     assert sorted(torch.round(centres.sum(1)).tolist()) == [0.0, 1.0, 1.0]
+
+
+def test_between_two_frames_the_motion_is_interpolated():
+    """A Gaussian bound to a basis that only translates is halfway between its two frames' positions at
+    t + 0.5; at a whole t nothing changes; outside the frames is an error."""
+    scene = _scene()
+    with torch.no_grad():
+        scene.motion_logits.fill_(-1e4)
+        scene.motion_logits[:, 0] = 0.0
+        scene.bases.rot6d[0] = rotmat_to_rot6d(torch.eye(3).expand(scene.num_frames, 3, 3))
+    start, end = scene.at_time(2).means, scene.at_time(3).means
+    torch.testing.assert_close(scene.at_time(2.5).means, (start + end) / 2)
+    torch.testing.assert_close(scene.at_time(2.0).means, start)
+    torch.testing.assert_close(scene.at_time(2.25).means[40:], 0.75 * start[40:] + 0.25 * end[40:])
+    for t in (-0.5, scene.num_frames - 0.5):
+        try:
+            scene.at_time(t)
+        except IndexError:
+            continue
+        raise AssertionError(f"time {t} accepted")

@@ -6,6 +6,7 @@ import shutil
 import pytest
 
 from pastel_core.estimate.stage import EstimateConfig, estimate_stage
+from pastel_core.evaluate.holdout import HoldoutConfig
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.scenes.source import describe_scene, printable_path
 from pastel_core.scenes.stage import IngestConfig, ingest_stage
@@ -45,7 +46,7 @@ def test_broken_input_is_a_typed_error_naming_the_file(case, bases, filled_store
     with pytest.raises(case.error, match=case.match) as info:
         scene = ingest_stage(describe_scene(scene_path), IngestConfig(require_depth=True), store)
         if case.estimate:
-            estimate_stage(scene, EstimateConfig(), store)
+            estimate_stage(scene, EstimateConfig(), HoldoutConfig(), store)
         else:
             pytest.fail(f"{case.name}: ingest accepted the broken input")
     error = info.value

@@ -56,7 +56,7 @@ class GaussianScene(nn.Module):
     def num_frames(self) -> int:
         return self.bases.num_frames
 
-    def at_time(self, t: float) -> GaussiansAt:
+    def at_time(self, t: int | float) -> GaussiansAt:
         """The Gaussians at frame ``t``; a fractional ``t`` lies between two frames (the motion bases'
         rotations and translations interpolated linearly)."""
         if not 0 <= t <= self.num_frames - 1:
@@ -69,7 +69,7 @@ class GaussianScene(nn.Module):
             opacities=torch.sigmoid(torch.cat([s.opacity_logits, d.opacity_logits])),
             colors=torch.sigmoid(torch.cat([s.color_logits, d.color_logits])), num_static=len(s))
 
-    def render(self, t: float, cam_from_world: Float[Tensor, "C 4 4"], K: Float[Tensor, "C 3 3"], width: int,
+    def render(self, t: int | float, cam_from_world: Float[Tensor, "C 4 4"], K: Float[Tensor, "C 3 3"], width: int,
                height: int, background: Tensor | None = None, backend: str = "auto") -> Rasterized:
         g = self.at_time(t)
         return rasterize(g.means, g.quats, g.scales, g.opacities, g.colors, cam_from_world, K, width, height,

@@ -46,18 +46,19 @@ class MotionBases(nn.Module):
         return self.rot6d.shape[1]
 
     @staticmethod
-    def _at(x: Float[Tensor, "K T D"], t: float) -> Float[Tensor, "K D"]:
+    def _at(x: Float[Tensor, "K T D"], t: int | float) -> Float[Tensor, "K D"]:
         """``x`` at frame ``t``; between two frames, linearly between theirs (as the blend over bases is)."""
         lo = math.floor(t)
         frac = t - lo
         return x[:, lo] if frac == 0 else torch.lerp(x[:, lo], x[:, lo + 1], frac)
 
-    def blend(self, weights: Float[Tensor, "N K"], t: float) -> tuple[Float[Tensor, "N 3 3"], Float[Tensor, "N 3"]]:
+    def blend(self, weights: Float[Tensor, "N K"],
+              t: int | float) -> tuple[Float[Tensor, "N 3 3"], Float[Tensor, "N 3"]]:
         """Per-Gaussian rotation and translation at frame ``t`` (a fraction: between two frames)."""
         return rot6d_to_rotmat(weights @ self._at(self.rot6d, t)), weights @ self._at(self.transl, t)
 
     def move(self, means: Float[Tensor, "N 3"], quats_wxyz: Float[Tensor, "N 4"], weights: Float[Tensor, "N K"],
-             t: float) -> tuple[Float[Tensor, "N 3"], Float[Tensor, "N 4"]]:
+             t: int | float) -> tuple[Float[Tensor, "N 3"], Float[Tensor, "N 4"]]:
         """Canonical means and orientations carried to frame ``t``."""
         rot, transl = self.blend(weights, t)
         means_t = (rot @ means[..., None])[..., 0] + transl

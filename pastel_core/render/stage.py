@@ -48,8 +48,8 @@ class RenderConfig(BaseModel):
                                                         "pixel (background.py); False: black.")
 
 
-def render_view(model: GaussianScene, t: float, cam_from_world: torch.Tensor, K: torch.Tensor, width: int, height: int,
-                background: PanoramaBackground | None) -> np.ndarray:
+def render_view(model: GaussianScene, t: int | float, cam_from_world: torch.Tensor, K: torch.Tensor, width: int,
+                height: int, background: PanoramaBackground | None) -> np.ndarray:
     """uint8 [H, W, 3] of one view, over the panorama background when one is given."""
     out = model.render(t, cam_from_world[None], K[None], width, height)
     rgb = out.rgb[0]

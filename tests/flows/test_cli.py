@@ -89,5 +89,16 @@ def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
     estimated = json.loads((tmp_path / "out" / "stages" / "estimate.json").read_text())["estimated"]
     assert set(estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"}
     assert (tmp_path / "out" / "figures" / "trajectory-panorama.png").stat().st_size > 1000
-    page = (tmp_path / "out" / "report.html").read_text()  # a video has no views to score: the page says so
-    assert "no evaluation views" in page and "poses: " in page and "trajectory-0.webp" in page
+    # a video has no views to score: frames 4 and 12 of the 14 (video frames 80 and 240) are held out
+    scene = json.loads((tmp_path / "out" / "stages" / "estimate.json").read_text())
+    assert scene["splits"]["holdout"]["item_ids"] == ["00080", "00240"]
+    assert len(scene["splits"]["train"]["item_ids"]) == 12 and "00080" not in scene["splits"]["train"]["item_ids"]
+    scores = json.loads((tmp_path / "out" / "stages" / "evaluate.json").read_text())
+    assert scores["protocol"] == "holdout" and {s["split"] for s in scores["splits"]} == {"holdout"}
+    pastel_scores = next(s for s in scores["splits"] if s["method"] == "pastel")
+    assert [f["item_id"] for f in pastel_scores["frames"]] == ["00080", "00240"]
+    assert 8 < report["metrics"]["holdout_psnr"] < 50 and report["metrics"]["holdout_psnr_static"] is not None
+    exported = json.loads((tmp_path / "out" / "exports" / "transforms.json").read_text())
+    assert len(exported["train_filenames"]) == 14  # the cameras of every input frame
+    page = (tmp_path / "out" / "report.html").read_text()
+    assert "interpolation between the input views" in page and "poses: " in page and "trajectory-0.webp" in page

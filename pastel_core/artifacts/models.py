@@ -169,6 +169,13 @@ class SceneArtifact(BaseModel):
                                       description="Quantity -> backend for what the estimate stage computed "
                                                   "(poses, intrinsics, depth, dynamic_mask); empty = all "
                                                   "from the dataset.")
+    poses_method: Literal["dataset", "colmap", "rotation_only"] | None = Field(
+        None, description="Where the training cameras came from: the dataset's files, pycolmap SfM, or the "
+                          "rotation-only fallback; None = not yet estimated (the ingest of a layout without them).")
+    registered_fraction: float | None = Field(
+        None, ge=0, le=1, description="Fraction of the input frames SfM registered itself (the rest interpolated "
+                                      "between registered neighbours; 0 under the rotation-only fallback); None "
+                                      "when SfM did not run.")
     splits: dict[str, SplitArtifact] = Field(description="Splits by name; 'train' always present.")
     stats: IngestStats
 

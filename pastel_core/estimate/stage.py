@@ -104,7 +104,8 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
     stats = scene.stats.model_copy(update={"depth_valid_fraction": 1.0, "dynamic_fraction": float(
         store.get_array(updates["dynamic_mask"]).mean()) if "dynamic_mask" in updates else None})
     return scene.model_copy(update={"splits": {**scene.splits, "train": _replace(train, **updates)},
-                                    "estimated": estimated, "metric_scale": False, "stats": stats})
+                                    "estimated": estimated, "metric_scale": False, "stats": stats,
+                                    "poses_method": "rotation_only", "registered_fraction": 0.0})
 
 
 def estimate_stage(scene: SceneArtifact, cfg: EstimateConfig, holdout_cfg: HoldoutConfig, store: ArtifactStore,
@@ -139,6 +140,7 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
         raise StageError(f"scene {scene.source.name}: estimate.depth='dataset' but the dataset has no training "
                          "depth; use 'auto' or 'planesweep'")
     sparse = None
+    poses_from: dict[str, object] = {}
     if cfg.poses == "colmap" or (cfg.poses == "auto" and needs_poses):
         known_K = None if train.intrinsics is None else store.get_array(train.intrinsics)
         try:
@@ -149,6 +151,7 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
                 raise  # the fallback's constant depth would silently replace what was asked for
             return _rotation_only(scene, cfg, store, np.asarray(rgb), known_K, str(exc), progress)
         sparse = result.sparse
+        poses_from = {"poses_method": "colmap", "registered_fraction": result.num_registered / len(rgb)}
         updates["cam_from_world"] = store.put_array(result.cam_from_world, "cam_from_world float64 [N, 4, 4], "
                                                     "OpenCV, SfM scene units (arbitrary scale)")
         updates["intrinsics"] = store.put_array(result.intrinsics, "K float64 [N, 3, 3], pixel centres at 0")
@@ -228,4 +231,4 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
     if "depth_m" in updates:
         stats = stats.model_copy(update={"depth_valid_fraction": 1.0})
     return scene.model_copy(update={"splits": splits, "estimated": estimated, "metric_scale": metric,
-                                    "stats": stats})
+                                    "stats": stats, **poses_from})

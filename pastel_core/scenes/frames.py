@@ -133,6 +133,7 @@ def store_loaded_scene(scene: LoadedScene, store: ArtifactStore, require_depth: 
         source=scene.source, factor=f, fps=scene.fps, world_up=scene.world_up,
         normalized_from_world=scene.normalized_from_world, near_m=scene.near_m, far_m=scene.far_m,
         metric_scale=scene.metric_scale, splits=splits,
+        poses_method="dataset" if splits["train"].cam_from_world is not None else None,
         stats=IngestStats(num_train=counts["train"], num_val=counts["val"], num_beyond=counts["beyond"],
                           depth_valid_fraction=stats["depth"], dynamic_fraction=stats["dynamic"]),
     )

@@ -22,6 +22,7 @@ def _ingest(path, tmp_path, factor=1):
 def test_a_complete_scene_comes_out_unchanged(tiny_ingested):
     scene, store = tiny_ingested
     assert estimate_stage(scene, EstimateConfig(), HoldoutConfig(), store) is scene
+    assert (scene.poses_method, scene.registered_fraction) == ("dataset", None)
 
 
 def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
@@ -63,6 +64,7 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
         estimate_stage(scene, EstimateConfig(poses="dataset"), HoldoutConfig(), store)
     assert set(out.estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"} and not out.metric_scale
     assert out.estimated["poses"].startswith("colmap (16/16 registered")  # the held-out frames too
+    assert scene.poses_method is None and (out.poses_method, out.registered_fraction) == ("colmap", 1.0)
     names = scene.splits["train"].item_ids
     held = out.splits["holdout"]
     assert held.item_ids == (names[4], names[12]) and held.time_ids == (4, 12)

@@ -20,10 +20,13 @@ system-deps:
 	@scripts/system-deps.sh
 
 # The demo scene at the default preset, then a small room seen from near one wall (its report page shows the
-# search radius R relaxed: no point lies R behind the spherical centre).
+# search radius R relaxed: no point lies R behind the spherical centre), then a real handheld video, which
+# has no evaluation views and is scored on its held-out frames.
 demo: install
 	$(BIN)/pastel demo
 	$(BIN)/pastel demo --scene-preset tiny --scene-shape room --seed 4 --preset smoke
+	$(BIN)/pastel run tests/data/video/cockatoo.mp4 --out $${PASTEL_HOME:-.pastel}/runs/cockatoo --preset smoke \
+		--set ingest.casual.frame_step=20 --set ingest.casual.max_side_px=160
 
 # The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 9 min on 2 cores).
 test: install

@@ -66,9 +66,14 @@ def _print_report(report, out: Path) -> None:
 
 
 def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
-    from pastel_core.scenes.source import require_text_path
+    from pastel_core.artifacts.models import SceneKind
+    from pastel_core.scenes.casual import probe_video
+    from pastel_core.scenes.source import detect_kind, require_text_path
 
-    require_text_path(scene.resolve())  # before Prefect: run names and reports are JSON text
+    # before Prefect starts: run names and reports are JSON text, and a scene pastel cannot read is one line
+    require_text_path(scene.resolve())
+    if detect_kind(scene.resolve()) is SceneKind.VIDEO:
+        probe_video(scene.resolve())
     work, store = _setup(args, "run")
     params = _params(args)
     from flows.reconstruct import reconstruct_scene

@@ -48,7 +48,7 @@ def reconstruct_scene(
         ingested = runner.run("ingest", ingest, source, params.ingest, store)
         held_out = holdout_config(params.evaluate.protocol, params.evaluate.holdout_every, ingested)
         scene_artifact = runner.run("estimate", estimate, ingested, params.estimate, held_out, store,
-                                    then=runner.export_cameras)
+                                    then=runner.publish_cameras)
         pano = runner.run("panorama", panorama, scene_artifact,
                           params.panorama.for_directions(params.trajectory.num_directions), store)
         plan = runner.run("trajectory", trajectory, scene_artifact, pano, params.trajectory, store)

@@ -18,7 +18,7 @@ from pydantic import BaseModel
 
 import pastel_core
 from pastel_core.artifacts.evaluate import EvaluationArtifact
-from pastel_core.artifacts.models import SceneArtifact
+from pastel_core.artifacts.models import CameraCheck, SceneArtifact
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
 from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.locks import exclusive
@@ -56,6 +56,7 @@ class StageRunner:
         self.heavy_limit = heavy_limit
         self.until = until
         self.exports: dict[str, str] = {}
+        self.camera_check: CameraCheck | None = None
         self.metrics: dict[str, float | None] = {}
         self.store = ArtifactStore(store)
         self.out_dir = Path(out_dir)
@@ -94,9 +95,14 @@ class StageRunner:
             raise StopAfterStage(stage)
         return manifest
 
-    def export_cameras(self, scene: SceneArtifact) -> None:
-        """``OUT/exports/``: the cameras for other tools (``pastel_core.scenes.camera_export``). A failed export
-        is a warning: the reconstruction does not need it."""
+    def publish_cameras(self, scene: SceneArtifact) -> None:
+        """The cameras' self-check into the report (a warning when they are not to be trusted, also when the
+        estimate stage was cached), and ``OUT/exports/``: the cameras for other tools
+        (``pastel_core.scenes.camera_export``). A failed export is a warning: the reconstruction does not
+        need it."""
+        self.camera_check = scene.camera_check
+        if scene.camera_check is not None and not scene.camera_check.trusted:
+            get_run_logger().warning("scene %s: cameras %s", scene.source.name, scene.camera_check.summary)
         try:
             written = export_cameras(scene, self.store, self.out_dir / "exports")
         except Exception as exc:  # noqa: BLE001
@@ -174,6 +180,7 @@ class StageRunner:
             started_at=self.started_at, seconds=time.perf_counter() - self.started,
             status="failed" if failed else "completed", stages=tuple(self.records),
             params=params.model_dump(mode="json"), metrics=self.metrics, until=self.until, exports=self.exports,
+            camera_check=self.camera_check,
         )
         atomic_write_text(self.out_dir / "report.json",
                           json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))

@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.artifacts.models import CameraCheck
+
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
 Metrics = dict[str, float | None]
@@ -29,6 +31,8 @@ class SceneOutcome(BaseModel):
     error: str | None = Field(None, description="One-line reason of the failure.")
     cached_stages: int = Field(0, ge=0, description="Stages reused from the cache.")
     metrics: Metrics = Field(default_factory=dict, description="Headline metrics (see RunReport.metrics).")
+    camera_check: CameraCheck | None = Field(None, description="The self-check of the estimated cameras (see "
+                                                               "RunReport.camera_check).")
 
 
 class DatasetSummary(BaseModel):

@@ -148,6 +148,34 @@ class IngestStats(BaseModel):
                                            description="Fraction of training pixels on moving objects.")
 
 
+class CameraCheck(BaseModel):
+    """The residual-flow self-check of estimated cameras (``estimate/selfcheck.py``): measured optical flow
+    against the flow the cameras and depth imply, on static pixels, between neighbouring frames."""
+
+    model_config = _FROZEN
+    residual_px: tuple[float | None, ...] = Field(
+        description="Per input frame, in time order: the median residual (pixels) over its usable static "
+                    "pixels; None where too few were usable.")
+    median_px: float | None = Field(description="Median over frames (pixels); None when no frame has one.")
+    relative: float | None = Field(description="median_px over the image's longer side.")
+    max_relative: float = Field(gt=0, description="Above this relative residual the cameras are not trusted.")
+    used_fraction: float = Field(ge=0, le=1, description="Mean fraction of pixels the residual was measured on "
+                                                         "(static, valid depth, flow consistent both ways).")
+    min_used_fraction: float = Field(ge=0, le=1, description="Below this used fraction the cameras are not "
+                                                             "trusted: they explain too little of the frames.")
+    trusted: bool = Field(description="relative <= max_relative and used_fraction >= min_used_fraction.")
+
+    @property
+    def summary(self) -> str:
+        """One line for the report page, the log and a dataset job's summary."""
+        if self.median_px is None:
+            return f"NOT TRUSTED: no static pixel to measure the residual flow on ({self.used_fraction:.0%} usable)"
+        figure = (f"residual flow {self.median_px:.2f} px ({self.relative:.2%} of the longer side, limit "
+                  f"{self.max_relative:.2%}) on {self.used_fraction:.0%} of the pixels (at least "
+                  f"{self.min_used_fraction:.0%})")
+        return ("trusted: " if self.trusted else "NOT TRUSTED: ") + figure
+
+
 class SceneArtifact(BaseModel):
     """A validated scene in pastel's conventions: the ingest stage's output (with what the dataset
     lacks left ``None``) and, complete, the estimate stage's."""
@@ -176,6 +204,9 @@ class SceneArtifact(BaseModel):
         None, ge=0, le=1, description="Fraction of the input frames SfM registered itself (the rest interpolated "
                                       "between registered neighbours; 0 under the rotation-only fallback); None "
                                       "when SfM did not run.")
+    camera_check: CameraCheck | None = Field(
+        None, description="The residual-flow self-check of the cameras, when the estimate stage estimated poses "
+                          "or depth.")
     splits: dict[str, SplitArtifact] = Field(description="Splits by name; 'train' always present.")
     stats: IngestStats
 

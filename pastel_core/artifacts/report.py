@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.artifacts.models import CameraCheck
+
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
 
@@ -52,10 +54,13 @@ class RunReport(BaseModel):
     params: dict = Field(description="The ReconstructParams used, as JSON.")
     metrics: dict[str, float | None] = Field(
         default_factory=dict, description="Headline metrics of the primary method: its val means (DyCheck keys: "
-                                          "psnr, ssim, lpips, mpsnr, mssim, mlpips) and its beyond means prefixed "
-                                          "beyond_.")
+                                          "psnr, ssim, lpips, mpsnr, mssim, mlpips), its beyond means prefixed "
+                                          "beyond_ and its held-out-frame means prefixed holdout_.")
     until: str | None = Field(None, description="The last stage the run was asked for (``--until``); None = every "
                                                 "stage.")
     exports: dict[str, str] = Field(
         default_factory=dict, description="What the run exported for other tools, by kind (transforms, colmap, "
                                           "images), as paths relative to the run folder.")
+    camera_check: CameraCheck | None = Field(
+        None, description="The residual-flow self-check of the estimated cameras (the estimate manifest's); "
+                          "None when the cameras and depth came from the dataset.")

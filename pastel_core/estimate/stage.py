@@ -1,7 +1,8 @@
 """The estimate stage: complete a scene with what its dataset did not ship.
 
 Order: cameras (poses and intrinsics, pycolmap), then depth (a plane sweep
-filled with the SfM points), then dynamic masks (which need both). Each
+filled with the SfM points), then dynamic masks (which need all three), then
+the residual-flow self-check of what was estimated (``selfcheck.py``). Each
 quantity the dataset has is kept unless the config asks for an estimate
 (``poses="colmap"`` on a scene with poses re-estimates them, which is how pose
 accuracy is measured on scenes with ground truth). What was estimated, and by
@@ -25,6 +26,7 @@ from pastel_core.estimate.learned_depth import LearnedDepth, align_video, metric
 from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
 from pastel_core.estimate.rotation import rotation_only_poses
+from pastel_core.estimate.selfcheck import camera_check
 from pastel_core.evaluate.holdout import HoldoutConfig, holdout_indices, split_holdout
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.stages import Progress
@@ -61,10 +63,29 @@ class EstimateConfig(BaseModel):
     rotation_fallback: bool = Field(True, description="When SfM cannot register the clip, model a camera that "
                                                       "only rotates (chained homographies, constant depth).")
     planesweep: PlaneSweepConfig = Field(PlaneSweepConfig(), description="Plane-sweep multi-view depth.")
+    self_check: bool = Field(True, description="Measure the residual flow of estimated cameras and depth "
+                                               "(selfcheck.py) and flag cameras not to be trusted.")
+    self_check_max_relative: float = Field(0.005, gt=0, le=1, description="Median residual flow, as a fraction "
+                                                                          "of the longer image side, above which "
+                                                                          "the cameras are not trusted.")
+    self_check_min_used: float = Field(0.3, ge=0, le=1, description="Fraction of the pixels the residual must be "
+                                                                    "measured on (static, consistent flow) for the "
+                                                                    "cameras to be trusted.")
 
 
 def _replace(split: SplitArtifact, **refs) -> SplitArtifact:
     return split.model_copy(update=refs)
+
+
+def _checked(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore) -> SceneArtifact:
+    """``scene`` with the residual-flow check of its training cameras and depth (``selfcheck.py``)."""
+    train = scene.splits["train"]
+    get = lambda ref: None if ref is None else np.asarray(store.get_array(ref, mmap=True))  # noqa: E731
+    check = camera_check(get(train.rgb), get(train.depth_m), get(train.intrinsics), get(train.cam_from_world),
+                         get(train.dynamic_mask), make_flow(cfg.flow, cfg.weights_dir), cfg.self_check_max_relative,
+                         cfg.self_check_min_used)
+    (log.info if check.trusted else log.warning)("scene %s: cameras %s", scene.source.name, check.summary)
+    return scene.model_copy(update={"camera_check": check})
 
 
 def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, rgb: np.ndarray,
@@ -103,9 +124,10 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
         estimated["dynamic_mask"] = f"flow-{cfg.flow}"
     stats = scene.stats.model_copy(update={"depth_valid_fraction": 1.0, "dynamic_fraction": float(
         store.get_array(updates["dynamic_mask"]).mean()) if "dynamic_mask" in updates else None})
-    return scene.model_copy(update={"splits": {**scene.splits, "train": _replace(train, **updates)},
-                                    "estimated": estimated, "metric_scale": False, "stats": stats,
-                                    "poses_method": "rotation_only", "registered_fraction": 0.0})
+    out = scene.model_copy(update={"splits": {**scene.splits, "train": _replace(train, **updates)},
+                                   "estimated": estimated, "metric_scale": False, "stats": stats,
+                                   "poses_method": "rotation_only", "registered_fraction": 0.0})
+    return _checked(out, cfg, store) if cfg.self_check else out
 
 
 def estimate_stage(scene: SceneArtifact, cfg: EstimateConfig, holdout_cfg: HoldoutConfig, store: ArtifactStore,
@@ -230,5 +252,7 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
         stats = stats.model_copy(update={"dynamic_fraction": float(store.get_array(updates["dynamic_mask"]).mean())})
     if "depth_m" in updates:
         stats = stats.model_copy(update={"depth_valid_fraction": 1.0})
-    return scene.model_copy(update={"splits": splits, "estimated": estimated, "metric_scale": metric,
-                                    "stats": stats, **poses_from})
+    out = scene.model_copy(update={"splits": splits, "estimated": estimated, "metric_scale": metric,
+                                   "stats": stats, **poses_from})
+    geometry_estimated = "cam_from_world" in updates or "depth_m" in updates
+    return _checked(out, cfg, store) if cfg.self_check and geometry_estimated else out

@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.jobs import DatasetSummary, Metrics, SceneOutcome, SceneStatus
+from pastel_core.artifacts.models import CameraCheck
 from pastel_core.artifacts.report import RunReport, StageStatus
 from pastel_core.errors import SceneError
 from pastel_core.evaluate.table import format_metric
@@ -77,6 +78,7 @@ def outcome_from_report(report: RunReport | None, scene: Path, run_dir: Path, se
         seconds=report.seconds, run_dir=str(run_dir), failed_stage=failed.name if failed else None,
         error=(failed.error if failed else error) if report.status == "failed" else None,
         cached_stages=sum(s.cache_hit for s in report.stages), metrics=report.metrics,
+        camera_check=report.camera_check,
     )
 
 
@@ -91,6 +93,14 @@ def mean_over_scenes(outcomes: list[SceneOutcome] | tuple[SceneOutcome, ...]) ->
     return out
 
 
+def camera_cell(check: CameraCheck | None) -> str:
+    """A scene's camera self-check in a table cell: empty when the cameras came from the dataset."""
+    if check is None:
+        return ""
+    figure = "no static pixel" if check.median_px is None else f"{check.median_px:.2f} px"
+    return f"{'ok' if check.trusted else 'DISTRUST'} ({figure}, {check.used_fraction:.0%} measured)"
+
+
 def summary_rows(summary: DatasetSummary) -> list[dict[str, str]]:
     """The summary as table rows (Prefect's table artifact, the Markdown file, the terminal)."""
     rows = []
@@ -98,6 +108,7 @@ def summary_rows(summary: DatasetSummary) -> list[dict[str, str]]:
         row = {"scene": o.scene, "status": o.status.value, "time (s)": f"{o.seconds:.1f}",
                "cached stages": str(o.cached_stages)}
         row.update({key: format_metric(o.metrics.get(key), key) for key in HEADLINE})
+        row["cameras"] = camera_cell(o.camera_check)
         row["error"] = f"{o.failed_stage}: {o.error}" if o.failed_stage else (o.error or "")
         rows.append(row)
     return rows
@@ -113,7 +124,7 @@ def summary_markdown(summary: DatasetSummary) -> str:
     lines += ["| " + " | ".join(r[h].replace("|", "\\|") for h in header) + " |" for r in rows]
     if summary.scenes:
         lines += ["| **mean** | | | | " + " | ".join(format_metric(summary.mean_metrics.get(k), k) for k in HEADLINE)
-                  + " | |"]
+                  + " | | |"]
     return "\n".join(lines) + "\n"
 
 

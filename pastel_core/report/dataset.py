@@ -6,7 +6,7 @@ from pathlib import Path
 
 from pastel_core.artifacts.jobs import BenchmarkRecord, DatasetSummary, SceneOutcome
 from pastel_core.evaluate.table import format_metric
-from pastel_core.jobs.dataset import HEADLINE, LOWER_IS_BETTER
+from pastel_core.jobs.dataset import HEADLINE, LOWER_IS_BETTER, camera_cell
 from pastel_core.jobs.paper import PUBLISHED
 from pastel_core.report.render import Metric, render_page
 
@@ -26,6 +26,8 @@ def _scene_row(o: SceneOutcome, page_dir: Path) -> dict:
             "report": _link(run_dir / "report.html", page_dir),
             "thumbnail": _link(run_dir / "report_files" / "thumbnail.png", page_dir),
             "metrics": [_metric(o.metrics, k) for k in HEADLINE],
+            "cameras": camera_cell(o.camera_check),
+            "distrust": o.camera_check is not None and not o.camera_check.trusted,
             "error": f"{o.failed_stage}: {o.error}" if o.failed_stage else (o.error or "")}
 
 

@@ -76,6 +76,8 @@ def _input_section(run: RunFolder, media: MediaFolder) -> Section:
         f"{s.num_frames} {name}" for name, s in scene.splits.items() if name != "train"),
         "size": f"{train.width}x{train.height} px (factor {scene.factor})", "fps": f"{scene.fps:g}",
         "estimated": ", ".join(f"{k}: {v}" for k, v in scene.estimated.items()) or "nothing (all from the dataset)"})
+    if scene.camera_check is not None:
+        section.facts["camera check"] = scene.camera_check.summary
     for i in _spaced(train.num_frames, STRIP_FRAMES):
         src = media.png(f"input-{i:04d}.png", for_display(np.asarray(rgb[i]), size))
         section.figures.append(Figure(src, f"t = {train.time_ids[i]} ({train.item_ids[i]})"))

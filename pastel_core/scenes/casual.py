@@ -48,11 +48,30 @@ def _target_size(width: int, height: int, cfg: CasualConfig) -> tuple[int, int]:
     return int(round(width / factor)), int(round(height / factor))
 
 
-def _decode_video(path: Path, cfg: CasualConfig) -> tuple[list[np.ndarray], list[int], float, tuple[int, int]]:
-    """Selected frames resized, their indices in the video, its fps and its original size (W, H)."""
+def _open_video(path: Path) -> cv2.VideoCapture:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise SceneError(path, "OpenCV (FFmpeg) cannot open this video")
+    return cap
+
+
+def probe_video(path: Path) -> None:
+    """Check that ``path`` opens and decodes a first frame (``pastel run`` does, before anything starts).
+
+    Raises:
+        SceneError: naming the file, when it does not.
+    """
+    cap = _open_video(path)
+    try:
+        if not cap.read()[0]:
+            raise SceneError(path, "the video has no decodable frame")
+    finally:
+        cap.release()
+
+
+def _decode_video(path: Path, cfg: CasualConfig) -> tuple[list[np.ndarray], list[int], float, tuple[int, int]]:
+    """Selected frames resized, their indices in the video, its fps and its original size (W, H)."""
+    cap = _open_video(path)
     fps = float(cap.get(cv2.CAP_PROP_FPS)) or DEFAULT_FPS
     frames, kept, index, size = [], [], 0, None
     try:

@@ -63,6 +63,7 @@ def test_the_cockatoo_video_falls_back_to_a_rotating_camera(tmp_path):
     assert out.estimated["poses"].startswith("rotation-only fallback (structure from motion registered")
     assert out.estimated["depth"] == "constant (rotation only)" and not out.metric_scale
     assert (out.poses_method, out.registered_fraction) == ("rotation_only", 0.0)
+    assert out.camera_check is not None and len(out.camera_check.residual_px) == out.splits["train"].num_frames
     train = out.splits["train"]
     poses = store.get_array(train.cam_from_world)
     np.testing.assert_allclose(poses[:, :3, 3], 0.0)

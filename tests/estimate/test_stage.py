@@ -22,7 +22,7 @@ def _ingest(path, tmp_path, factor=1):
 def test_a_complete_scene_comes_out_unchanged(tiny_ingested):
     scene, store = tiny_ingested
     assert estimate_stage(scene, EstimateConfig(), HoldoutConfig(), store) is scene
-    assert (scene.poses_method, scene.registered_fraction) == ("dataset", None)
+    assert (scene.poses_method, scene.registered_fraction, scene.camera_check) == ("dataset", None, None)
 
 
 def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
@@ -65,6 +65,8 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     assert set(out.estimated) == {"poses", "intrinsics", "depth", "dynamic_mask"} and not out.metric_scale
     assert out.estimated["poses"].startswith("colmap (16/16 registered")  # the held-out frames too
     assert scene.poses_method is None and (out.poses_method, out.registered_fraction) == ("colmap", 1.0)
+    check = out.camera_check  # measured over every input frame, the held-out ones too: 0.15 px
+    assert check.trusted and len(check.residual_px) == 16 and check.median_px < 0.5
     names = scene.splits["train"].item_ids
     held = out.splits["holdout"]
     assert held.item_ids == (names[4], names[12]) and held.time_ids == (4, 12)

@@ -98,7 +98,11 @@ def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
     pastel_scores = next(s for s in scores["splits"] if s["method"] == "pastel")
     assert [f["item_id"] for f in pastel_scores["frames"]] == ["00080", "00240"]
     assert 8 < report["metrics"]["holdout_psnr"] < 50 and report["metrics"]["holdout_psnr_static"] is not None
+    # SfM registers no frame 1 s apart: the rotation-only cameras leave a residual flow of half the frame
+    assert report["camera_check"]["trusted"] is False and report["camera_check"]["relative"] > 0.1
+    assert "cameras NOT TRUSTED: residual flow" in result.stderr
     exported = json.loads((tmp_path / "out" / "exports" / "transforms.json").read_text())
     assert len(exported["train_filenames"]) == 14  # the cameras of every input frame
     page = (tmp_path / "out" / "report.html").read_text()
     assert "interpolation between the input views" in page and "poses: " in page and "trajectory-0.webp" in page
+    assert "camera check" in page and "NOT TRUSTED" in page

@@ -31,3 +31,29 @@ def test_mean_skips_failed_and_missing():
             outcome(SceneStatus.COMPLETED, {"psnr": 22.0, "lpips": 0.3}),
             outcome(SceneStatus.FAILED, {"psnr": 0.0})]
     assert mean_over_scenes(rows) == {"psnr": 21.0, "lpips": 0.3}
+
+
+def test_the_summary_says_which_scenes_cameras_to_distrust():
+    from pastel_core.artifacts.jobs import DatasetSummary
+    from pastel_core.artifacts.models import CameraCheck
+    from pastel_core.jobs.dataset import summary_markdown
+
+    def check(median, used):
+        relative = median / 480
+        return CameraCheck(residual_px=(median,), median_px=median, relative=relative, max_relative=0.005,
+                           used_fraction=used, min_used_fraction=0.3, trusted=relative <= 0.005 and used >= 0.3)
+
+    scenes = [SceneOutcome(scene=name, scene_root=f"/{name}", status=SceneStatus.COMPLETED, seconds=1, run_dir="r",
+                           metrics={"holdout_psnr": 25.0}, camera_check=c)
+              for name, c in (("good", check(0.4, 0.9)), ("drifting", check(9.0, 0.9)), ("masked", check(0.4, 0.1)),
+                              ("dycheck", None))]
+    text = summary_markdown(DatasetSummary(root="/d", started_at="now", seconds=4, scenes=tuple(scenes),
+                                           mean_metrics={"holdout_psnr": 25.0}))
+    table = [line for line in text.splitlines() if line.startswith("|")]
+    header = [c.strip() for c in table[0].strip("|").split("|")]
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")] for line in table[2:]}
+    assert "holdout_psnr" in header and all(len(r) == len(header) for r in rows.values())  # the mean row too
+    cameras = {name: rows[name][header.index("cameras")] for name in ("good", "drifting", "masked", "dycheck")}
+    assert cameras == {"good": "ok (0.40 px, 90% measured)", "drifting": "DISTRUST (9.00 px, 90% measured)",
+                       "masked": "DISTRUST (0.40 px, 10% measured)", "dycheck": ""}
+    assert rows["**mean**"][header.index("holdout_psnr")] == "25.00"

@@ -50,11 +50,13 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
 
 def test_a_copied_store_answers_every_stage_from_its_cache(tiny_scene, tiny_cli_run, tmp_path):
     """The session run's store copied elsewhere (another machine, a renamed volume): a run on the copy finds
-    every stage cached, although Prefect's records name their results by the old absolute path."""
+    every stage cached, although Prefect's records name their results by the old absolute path. (The run
+    keeps the session run's work folder: cache records live in the store, not in Prefect's database, and a
+    migrated database spares the test Prefect's first start.)"""
     store = tmp_path / "elsewhere" / "store"
     shutil.copytree(tiny_cli_run["work"] / "store", store)
-    result = pastel("run", tiny_scene, "--out", tmp_path / "out", "--store", store, "--work", tmp_path / "work",
-                    "--preset", "smoke", "--no-progress")
+    result = pastel("run", tiny_scene, "--out", tmp_path / "out", "--store", store, "--preset", "smoke",
+                    "--no-progress", env_extra=tiny_cli_run["env"], cwd=tiny_cli_run["root"])
     assert result.returncode == 0, result.stderr[-3000:]
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10

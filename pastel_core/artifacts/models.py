@@ -176,6 +176,22 @@ class CameraCheck(BaseModel):
         return ("trusted: " if self.trusted else "NOT TRUSTED: ") + figure
 
 
+class FocalVerdict(BaseModel):
+    """The checks of a self-calibrated focal length (``estimate/focal.py``)."""
+
+    model_config = _FROZEN
+    focal_px: float = Field(gt=0, description="The whole clip's self-calibrated focal length, pixels.")
+    fov_deg: float = Field(description="Its horizontal field of view.")
+    plausible: bool = Field(description="The field of view lies in the plausible range.")
+    subsets_px: tuple[float | None, ...] = Field(description="The even and the odd frames' own focal lengths; None "
+                                                             "where a subset could not be reconstructed.")
+    spread: float | None = Field(description="Largest relative difference of a subset's focal length from the "
+                                             "whole clip's; None without both.")
+    confident: bool = Field(description="Plausible, and both subsets agree within max_spread.")
+    reason: str = Field(description="Why it is or is not confident, in words.")
+    used: str = Field(description="What the cameras use: 'self-calibrated', or the fallback field of view.")
+
+
 class SceneArtifact(BaseModel):
     """A validated scene in pastel's conventions: the ingest stage's output (with what the dataset
     lacks left ``None``) and, complete, the estimate stage's."""
@@ -204,6 +220,11 @@ class SceneArtifact(BaseModel):
         None, ge=0, le=1, description="Fraction of the input frames SfM registered itself (the rest interpolated "
                                       "between registered neighbours; 0 under the rotation-only fallback); None "
                                       "when SfM did not run.")
+    fov_hint_deg: float | None = Field(None, description="The user's horizontal field of view (ingest.casual.fov_deg): "
+                                                       "the focal length used when self-calibration is not "
+                                                       "confident.")
+    focal_check: FocalVerdict | None = Field(None, description="The checks of a self-calibrated focal length; None "
+                                                               "when the intrinsics were known.")
     camera_check: CameraCheck | None = Field(
         None, description="The residual-flow self-check of the cameras, when the estimate stage estimated poses "
                           "or depth.")

@@ -17,14 +17,22 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pastel_core.artifacts.models import SceneArtifact, SplitArtifact
+from pastel_core.artifacts.models import FocalVerdict, SceneArtifact, SplitArtifact
 from pastel_core.errors import StageError
 from pastel_core.estimate.accuracy import rotation_angles_deg
 from pastel_core.estimate.depth import PlaneSweepConfig, multiview_depth
 from pastel_core.estimate.flow import make_flow
+from pastel_core.estimate.focal import (
+    FocalCheckConfig,
+    judge_focal,
+    no_fallback_error,
+    pinhole_from_fov,
+    plausible_focal,
+    subset_focals,
+)
 from pastel_core.estimate.learned_depth import LearnedDepth, align_video, metric_scale
 from pastel_core.estimate.masks import dynamic_masks
-from pastel_core.estimate.poses import ColmapConfig, estimate_poses
+from pastel_core.estimate.poses import ColmapConfig, PoseResult, estimate_poses
 from pastel_core.estimate.rotation import rotation_only_poses
 from pastel_core.estimate.selfcheck import camera_check
 from pastel_core.evaluate.holdout import HoldoutConfig, holdout_indices, split_holdout
@@ -58,6 +66,8 @@ class EstimateConfig(BaseModel):
                                                                       "fraction of moving pixels are moving "
                                                                       "(0 = per-pixel votes only).")
     colmap: ColmapConfig = Field(ColmapConfig(), description="pycolmap structure from motion.")
+    focal_check: FocalCheckConfig = Field(FocalCheckConfig(), description="Checks of a self-calibrated focal "
+                                                                          "length (focal.py).")
     static_camera_deg: float = Field(1.0, ge=0, description="With the rotation-only fallback, a clip whose views "
                                                             "turn less than this is a static camera: an error.")
     rotation_fallback: bool = Field(True, description="When SfM cannot register the clip, model a camera that "
@@ -86,6 +96,25 @@ def _checked(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore) ->
                          cfg.self_check_min_used)
     (log.info if check.trusted else log.warning)("scene %s: cameras %s", scene.source.name, check.summary)
     return scene.model_copy(update={"camera_check": check})
+
+
+def _confirm_focal(scene: SceneArtifact, cfg: EstimateConfig, rgb: np.ndarray, moving: np.ndarray | None,
+                   result: PoseResult, estimated: dict[str, str]) -> tuple[PoseResult, FocalVerdict, np.ndarray | None]:
+    """The self-calibrated focal length checked (``focal.py``). When it is not confident and the user gave a
+    field of view, SfM runs again with it fixed. Returns (result, verdict, the intrinsics now fixed or None)."""
+    train, hint = scene.splits["train"], scene.fov_hint_deg
+    focal = float(result.intrinsics[0, 0, 0])
+    checked = plausible_focal(focal, train.width, cfg.focal_check)  # an implausible one needs no subsets
+    verdict = judge_focal(focal, train.width, subset_focals(rgb, moving, cfg.colmap, cfg.focal_check,
+                                                            scene.source.name) if checked else [], cfg.focal_check)
+    if verdict.confident or hint is None:
+        return result, verdict, None
+    log.warning("scene %s: the self-calibrated focal length %.1f px cannot be trusted: %s; using the given field "
+                "of view ingest.casual.fov_deg = %g deg instead", scene.source.name, focal, verdict.reason, hint)
+    known_K = pinhole_from_fov(hint, train.width, train.height, len(rgb))
+    estimated["intrinsics"] = f"ingest.casual.fov_deg = {hint:g} (self-calibration: {verdict.reason})"
+    return (estimate_poses(rgb, known_K, cfg.colmap, scene.source.name, moving),
+            verdict.model_copy(update={"used": f"ingest.casual.fov_deg = {hint:g} deg"}), known_K)
 
 
 def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, rgb: np.ndarray,
@@ -165,22 +194,38 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
     poses_from: dict[str, object] = {}
     if cfg.poses == "colmap" or (cfg.poses == "auto" and needs_poses):
         known_K = None if train.intrinsics is None else store.get_array(train.intrinsics)
+        hint = scene.fov_hint_deg if known_K is None else None
+        verdict = None
         try:
             moving = None if train.dynamic_mask is None else np.asarray(store.get_array(train.dynamic_mask, mmap=True))
             result = estimate_poses(np.asarray(rgb), known_K, cfg.colmap, scene.source.name, moving)
+            if known_K is None and cfg.focal_check.enabled:
+                result, verdict, known_K = _confirm_focal(scene, cfg, np.asarray(rgb), moving, result, estimated)
         except StageError as exc:
             if not cfg.rotation_fallback or train.depth_m is not None or cfg.depth == "learned":
                 raise  # the fallback's constant depth would silently replace what was asked for
-            return _rotation_only(scene, cfg, store, np.asarray(rgb), known_K, str(exc), progress)
+            if known_K is None and hint is not None:
+                known_K = pinhole_from_fov(hint, train.width, train.height, len(rgb))
+                estimated["intrinsics"] = f"ingest.casual.fov_deg = {hint:g}"
+            return _rotation_only(scene.model_copy(update={"estimated": estimated}), cfg, store, np.asarray(rgb),
+                                  known_K, str(exc), progress)
+        if verdict is not None and not verdict.confident and known_K is None:
+            if not verdict.plausible:
+                raise no_fallback_error(scene.source.name, verdict)
+            log.warning("scene %s: the self-calibrated focal length %.1f px is not confirmed: %s; give "
+                        "ingest.casual.fov_deg to fall back to the camera's field of view", scene.source.name,
+                        verdict.focal_px, verdict.reason)
         sparse = result.sparse
-        poses_from = {"poses_method": "colmap", "registered_fraction": result.num_registered / len(rgb)}
+        poses_from = {"poses_method": "colmap", "registered_fraction": result.num_registered / len(rgb),
+                      "focal_check": verdict}
         updates["cam_from_world"] = store.put_array(result.cam_from_world, "cam_from_world float64 [N, 4, 4], "
                                                     "OpenCV, SfM scene units (arbitrary scale)")
         updates["intrinsics"] = store.put_array(result.intrinsics, "K float64 [N, 3, 3], pixel centres at 0")
         estimated["poses"] = f"colmap ({result.num_registered}/{len(rgb)} registered, "
         estimated["poses"] += f"{result.num_points} points, {result.reprojection_px:.2f} px)"
         if known_K is None:
-            estimated["intrinsics"] = "colmap"
+            estimated["intrinsics"] = "colmap" if verdict is None else (
+                f"colmap ({'confident' if verdict.confident else 'not confirmed'}: {verdict.reason})")
         metric = False
         if train.depth_m is None:
             # no metric depth: normalise the arbitrary SfM scale to a median sparse depth of 1 scene unit, so

@@ -36,6 +36,9 @@ class CasualConfig(BaseModel):
                           "None = estimated with the poses.")
     fps: float | None = Field(None, gt=0, description="Frame rate of an image folder (a video's own is used "
                                                       "otherwise); default 30.")
+    fov_deg: float | None = Field(None, gt=1, lt=179, description="The camera's horizontal field of view, degrees: "
+                                                                 "the focal length used when self-calibration is "
+                                                                 "not confident (docs/inputs.md).")
 
 
 def _selected(count: int, cfg: CasualConfig) -> list[int]:
@@ -129,4 +132,4 @@ def load_casual(source: SceneSource, cfg: CasualConfig) -> LoadedScene:
                         width=wh[0], height=wh[1], cam_from_world=None, intrinsics=K, rgb=read,
                         depth_unit="scene units")
     return LoadedScene(source=source, factor=1, fps=fps, world_up=None, near_m=None, far_m=None,
-                       splits={"train": train}, metric_scale=False)
+                       splits={"train": train}, metric_scale=False, fov_hint_deg=cfg.fov_deg)

@@ -71,6 +71,7 @@ class LoadedScene:
     metric_scale: bool = True  # False: poses/depth are in arbitrary scene units
     missing_depth: Path | None = None  # the depth file the layout expected, named when depth is required
     ships_depth: bool = False  # the layout comes with depth (DyCheck, Kubric-4D): missing depth is an error
+    fov_hint_deg: float | None = None  # the user's field of view, for when self-calibration is not confident
 
 
 def _stack(store: ArtifactStore, root: str, split: LoadedSplit, reader: FrameReader, shape_tail: tuple, dtype,
@@ -134,6 +135,7 @@ def store_loaded_scene(scene: LoadedScene, store: ArtifactStore, require_depth: 
         normalized_from_world=scene.normalized_from_world, near_m=scene.near_m, far_m=scene.far_m,
         metric_scale=scene.metric_scale, splits=splits,
         poses_method="dataset" if splits["train"].cam_from_world is not None else None,
+        fov_hint_deg=scene.fov_hint_deg,
         stats=IngestStats(num_train=counts["train"], num_val=counts["val"], num_beyond=counts["beyond"],
                           depth_valid_fraction=stats["depth"], dynamic_fraction=stats["dynamic"]),
     )

@@ -5,6 +5,7 @@ import pytest
 
 from pastel_core.errors import StageError
 from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
+from pastel_core.estimate.focal import FocalCheckConfig
 from pastel_core.estimate.stage import EstimateConfig, estimate_stage
 from pastel_core.evaluate.holdout import HoldoutConfig, rejoin_holdout
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
@@ -37,6 +38,7 @@ def test_flow_masks_replace_the_datasets_when_asked(tiny_ingested):
     assert out.splits["val"] == scene.splits["val"]  # evaluation splits are never touched
 
 
+@pytest.mark.e2e  # SfM of 48 frames: 30 s
 def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_path):
     kubric = export.export_kubric(demo_train["root"], tmp_path / "scn00001")
     scene, store = _ingest(kubric, tmp_path)
@@ -67,6 +69,11 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     assert scene.poses_method is None and (out.poses_method, out.registered_fraction) == ("colmap", 1.0)
     check = out.camera_check  # measured over every input frame, the held-out ones too: 0.15 px
     assert check.trusted and len(check.residual_px) == 16 and check.median_px < 0.5
+    # the clip's self-calibrated focal length is 21% too long (184.5 px, true 152); the even and the odd
+    # frames alone give 176.3 and 171.2 px, so the check says so (and the residual flow cannot: docs/inputs.md)
+    focal = out.focal_check
+    assert abs(focal.focal_px - 152.0) / 152.0 > 0.1 and not focal.confident and focal.spread > 0.05
+    assert focal.used == "self-calibrated" and out.estimated["intrinsics"].startswith("colmap (not confirmed")
     names = scene.splits["train"].item_ids
     held = out.splits["holdout"]
     assert held.item_ids == (names[4], names[12]) and held.time_ids == (4, 12)
@@ -91,7 +98,7 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
 
 
 @pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks are poor on a 16-frame clip (IoU "
-                                        "0.005: the self-calibrated focal is 15% off, and the rigid-flow error "
+                                        "0.005: the self-calibrated focal is 21% off, and the rigid-flow error "
                                         "drowns the residual test; docs/inputs.md)")
 def test_fully_estimated_masks_find_the_moving_object(estimated_video, demo_train):
     """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth. Strict: when the
@@ -109,3 +116,26 @@ def test_dataset_masks_required_but_absent(demo_train, tmp_path):
         update={"dynamic_mask": None})}})
     with pytest.raises(StageError, match="dynamic_mask='dataset' but the dataset has none"):
         estimate_stage(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), HoldoutConfig(), store)
+
+
+@pytest.mark.e2e  # two SfM runs of a 16-frame clip: 30 s
+def test_a_degenerate_focal_length_fails_loudly_or_falls_back_to_the_given_field_of_view(demo_train, tmp_path):
+    """A self-calibration outside the plausible field of view (here: a plausible range the true 55.5 degrees
+    misses) is an error naming the fix; with ingest.casual.fov_deg the cameras use it instead."""
+    images = export.export_images(demo_train["root"], tmp_path / "frames")
+    cfg = EstimateConfig(focal_check=FocalCheckConfig(min_fov_deg=80.0))
+    store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
+    scene = ingest_stage(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
+    with pytest.raises(StageError, match=r"cannot be trusted: field of view .* outside the plausible 80 to 120 deg.*"
+                                         r"ingest.casual.fov_deg"):
+        estimate_stage(scene, cfg, HoldoutConfig(), store)
+    hinted = ingest_stage(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16, fov_deg=55.5)),
+                          store)
+    assert hinted.fov_hint_deg == 55.5
+    out = estimate_stage(hinted, cfg, HoldoutConfig(), store)
+    assert out.focal_check.used == "ingest.casual.fov_deg = 55.5 deg" and not out.focal_check.plausible
+    K = store.get_array(out.splits["train"].intrinsics)
+    assert K[0, 0, 0] == pytest.approx(152.0, rel=0.002) and K[0, 0, 2] == pytest.approx(79.5)  # true f: 152.0
+    assert out.estimated["intrinsics"].startswith("ingest.casual.fov_deg = 55.5 (self-calibration: field of view")
+    err = trajectory_error(store.get_array(out.splits["train"].cam_from_world), demo_train["cam_from_world"][:16])
+    assert err.ate_fraction < 0.02, err

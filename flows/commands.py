@@ -63,6 +63,8 @@ def _print_report(report, out: Path) -> None:
     print(f"report: {out / 'report.json'}")
     if (out / "report.html").is_file():
         print(f"report: {out / 'report.html'}")
+    if report.camera_check is not None and not report.camera_check.trusted:
+        print(f"pastel: scene {report.scene}: cameras {report.camera_check.summary}", file=sys.stderr)
 
 
 def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:

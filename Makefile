@@ -33,7 +33,7 @@ test: install
 	$(BIN)/python -m pytest -q -m "not e2e" --durations=15
 
 # The long tier: whole pipelines at the default preset, dataset jobs on every runner, the crash matrix, the
-# deployment worker, the real videos, ablations and benchmark nights (about 22 min on 2 cores).
+# deployment worker, the real videos, ablations and benchmark nights (about 27 min on 2 cores).
 test-e2e: install
 	$(BIN)/python -m pytest -q -m e2e --durations=15
 

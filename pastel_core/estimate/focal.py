@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pastel_core.artifacts.models import FocalVerdict
 from pastel_core.errors import StageError
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
+from pastel_core.geometry.camera import intrinsics_matrix
 
 
 class FocalCheckConfig(BaseModel):
@@ -93,8 +94,7 @@ def pinhole_from_fov(fov: float, width: int, height: int, count: int) -> np.ndar
     """``[count, 3, 3]`` intrinsics of a centred pinhole with horizontal field of view ``fov`` (pixel centres at
     0, as pastel's)."""
     f = focal_from_fov(fov, width)
-    K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
-    return np.repeat(K[None], count, axis=0)
+    return np.repeat(intrinsics_matrix(f, f, (width - 1) / 2.0, (height - 1) / 2.0).numpy()[None], count, axis=0)
 
 
 def subset_focals(rgb: np.ndarray, moving: np.ndarray | None, colmap: ColmapConfig, cfg: FocalCheckConfig,

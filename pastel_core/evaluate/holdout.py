@@ -97,9 +97,10 @@ def split_holdout(scene: SceneArtifact, every: int, store: ArtifactStore) -> Sce
     return scene.model_copy(update={"splits": splits, "stats": stats})
 
 
-def rejoin_holdout(scene: SceneArtifact, store: ArtifactStore) -> SplitArtifact:
-    """The input frames as one ``train`` split again, training and held-out frames in time order (the
-    store is content-addressed: the arrays are those the estimate stage had before it split them)."""
+def rejoin_holdout(scene: SceneArtifact, store: ArtifactStore, keys: tuple[str, ...] = _FRAME_REFS) -> SplitArtifact:
+    """The input frames as one ``train`` split again, training and held-out frames in time order, with the
+    quantities ``keys`` (the store is content-addressed: the arrays are those the estimate stage had before
+    it split them)."""
     train = scene.splits["train"]
     held = scene.splits.get(HOLDOUT)
     if held is None:
@@ -107,7 +108,7 @@ def rejoin_holdout(scene: SceneArtifact, store: ArtifactStore) -> SplitArtifact:
     parts = [(train, i) for i in range(train.num_frames)] + [(held, i) for i in range(held.num_frames)]
     parts.sort(key=lambda part: part[0].time_ids[part[1]])  # stable: train first at an equal time
     refs = {}
-    for key in _FRAME_REFS:
+    for key in keys:
         ref = getattr(train, key)
         if ref is None or getattr(held, key) is None:
             continue

@@ -62,7 +62,8 @@ def _split_cameras(scene: SceneArtifact, store: ArtifactStore) -> _Cameras:
     """(split name, split, cam_from_world [N, 4, 4], K [N, 3, 3]) of every split that has cameras."""
     out = []
     splits = {name: s for name, s in scene.splits.items() if name != HOLDOUT}
-    splits["train"] = rejoin_holdout(scene, store)  # held-out frames are input frames, with cameras as theirs
+    # held-out frames are input frames, with cameras as theirs; the images are written from their own split
+    splits["train"] = rejoin_holdout(scene, store, keys=("cam_from_world", "intrinsics"))
     for name, split in splits.items():
         if split.cam_from_world is None or split.intrinsics is None:
             continue
@@ -155,12 +156,16 @@ def export_cameras(scene: SceneArtifact, store: ArtifactStore, out_dir: Path) ->
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out_dir, prefix=".export-") as tmp:
         tmp = Path(tmp)
-        for name, split, _, _ in splits:
+        exported = {name for name, _, _, _ in splits}
+        for name, split in scene.splits.items():
+            folder = "train" if name == HOLDOUT else name
+            if folder not in exported:
+                continue
             if split.rgb is None:
                 raise ArtifactError(scene.source.root, f"split {name} has cameras but no frames")
             frames = store.get_array(split.rgb, mmap=True)
             for i, item in enumerate(split.item_ids):
-                write_png(tmp / "images" / name / f"{item}.png", np.asarray(frames[i]))
+                write_png(tmp / "images" / folder / f"{item}.png", np.asarray(frames[i]))
         _write_colmap(splits, tmp / "colmap" / "sparse" / "0")
         _replace_dir(tmp / "images", out_dir / "images")
         (out_dir / "colmap" / "sparse").mkdir(parents=True, exist_ok=True)

@@ -1,25 +1,59 @@
-"""Dynamic masks: where the measured optical flow disagrees with the flow the
-camera's motion alone would cause.
+"""Dynamic masks: where the measured optical flow disagrees with every flow the
+camera's motion alone could cause.
 
-For frame i and a partner j (gaps 1, 2, 4 both ways):
+For frame i and a partner j (gaps 2 and 4 both ways):
 
-1. rigid flow: back-project i's depth with K_i, move it by
-   ``cam_from_world_j @ world_from_cam_i``, project with K_j;
-2. a pixel votes *moving* when ``|flow - rigid| > max(tau_px, tau_rel |rigid|)``;
-3. pixels whose flow fails the forward-backward check
+1. static flows: back-project i's depth with K_i, scaled by 1/(1 + e) and by
+   1 + e (``depth_tolerance`` e), move both points by
+   ``cam_from_world_j @ world_from_cam_i`` and project them with K_j. A
+   static point whose depth lies anywhere in that range lands on the segment
+   between the two projections (a segment of its epipolar line);
+2. the residual is the distance from the measured flow's end point to that
+   segment: e = 0 (the default, for a dataset's depth) is the distance to
+   the one rigid flow, e = 1 (estimated depth: depths from half to twice the
+   estimate) nearly the distance to the epipolar line, which no depth error
+   can cause;
+3. a pixel votes *moving* when the residual exceeds
+   ``max(tau_px, tau_rel |rigid|)``;
+4. pixels whose flow fails the forward-backward check
    (``|f(p) + b(p + f(p))| < 0.5 + 0.05 |f(p)|``) or whose depth is invalid
    do not vote;
-4. a pixel is moving where at least half of its voting partners say so;
-5. the pixel votes are pooled over depth segments (4-connected regions whose
-   neighbouring depths differ by less than ``segment_rel_step``): a segment
-   is moving when at least ``segment_fraction`` of its pixels are, which
-   fills the flow's holes on weakly textured object interiors and drops the
-   halo DIS smears onto the background next to a moving edge; a 3x3 opening
-   removes what is left isolated.
+5. a pixel is moving where at least half of its voting partners say so;
+6. with depth whose edges follow the objects (a dataset's, a learned
+   model's), the votes are pooled over depth segments (4-connected regions
+   whose neighbouring depths differ by less than ``segment_rel_step``): a
+   segment is moving when at least ``segment_fraction`` of its pixels are,
+   which fills the flow's holes on weakly textured object interiors and drops
+   the halo DIS smears onto the background next to a moving edge. Plane-sweep
+   depth is wrong on moving objects (the sweep finds the depth that explains
+   their motion as parallax), so its segments leak into the background; a
+   5x5 closing fills the holes instead. A 3x3 opening removes what is left
+   isolated.
 
-Measured on the ``demo`` scene at 1x with its own depth and poses (DIS):
-IoU 0.49 from the per-pixel votes alone, 0.79 after the depth-segment pooling
-(tests/estimate/test_masks.py holds the ``tiny`` figure with a margin).
+The tolerance is what makes estimated depth usable: the plane sweep's depth
+on a moving object absorbs the component of its motion along the epipolar
+line, and its static depth is 12-17% off, so the residual to the one rigid
+flow is small on moving pixels (0.2-1.4 px) and large on static ones at the
+longer gaps; the residual to the segment is 0.5 px or less on 98-99% of the
+static pixels at gaps 2 and 4 (``demo``, 16 frames, estimated chain).
+
+Measured on the ``demo`` scene at 1x (DIS; IoU against the true masks):
+
+| depth and poses | frames | before: gaps 1, 2, 4; 1 px or 15% of the rigid flow | now: gaps 2, 4; 0.5 px or 5% |
+|---|---|---|---|
+| the dataset's | 16 | 0.71 | 0.97 (e = 0, depth segments; 0.94 with e = 0.3) |
+| the dataset's | 48 | 0.88 | 0.99 (e = 0, depth segments; 0.98 with e = 0.3) |
+| estimated (SfM, plane sweep) | 16 | 0.007 | 0.46 (e = 1, closing; 0.03 with e = 0.3 and depth segments) |
+| estimated (SfM, plane sweep) | 48 | 0.22 | 0.70 (e = 1, closing; 0.36 with e = 0.3 and depth segments) |
+
+With learned depth (not measured: no weights here) the stage uses e = 1 and
+the depth segments.
+
+What the estimated chain still misses is motion along the epipolar lines
+that the plane sweep's depth explains away: an object moving at a steady
+velocity beside a steadily moving camera looks like a static one at another
+depth, to any multi-view test. A monocular depth prior (``estimate.depth=
+learned``) is what breaks that ambiguity.
 """
 
 import cv2
@@ -44,6 +78,27 @@ def rigid_flow(depth_i: np.ndarray, K_i: np.ndarray, K_j: np.ndarray, j_from_i: 
     flow = (uv - pix[..., :2]).astype(np.float32)
     flow[~ok] = np.nan
     return flow
+
+
+def static_residual(measured: np.ndarray, depth_i: np.ndarray, K_i: np.ndarray, K_j: np.ndarray,
+                    j_from_i: np.ndarray, depth_tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(residual [H, W] px, rigid [H, W, 2])``: the distance from each measured flow's end point to the
+    flows of a static point with depth in ``[d / (1 + e), d (1 + e)]`` (``e = depth_tolerance``), and the
+    rigid flow at the depth itself; NaN where the depth is invalid or a point lies behind camera j."""
+    rigid = rigid_flow(depth_i, K_i, K_j, j_from_i)
+    if depth_tolerance <= 0:
+        return np.linalg.norm(measured - rigid, axis=-1), rigid
+    near = rigid_flow(depth_i / (1.0 + depth_tolerance), K_i, K_j, j_from_i)
+    far = rigid_flow(depth_i * (1.0 + depth_tolerance), K_i, K_j, j_from_i)
+    # the segment between the two projections is the image of the ray's segment between the two depths
+    ab = far - near
+    length2 = (ab * ab).sum(-1)
+    t = np.clip(((measured - near) * ab).sum(-1) / np.where(length2 > 1e-12, length2, 1.0), 0.0, 1.0)
+    residual = np.linalg.norm(measured - (near + t[..., None] * ab), axis=-1)
+    invalid = ~(np.isfinite(near).all(-1) & np.isfinite(far).all(-1))
+    residual[invalid] = np.nan
+    rigid[invalid] = np.nan
+    return residual, rigid
 
 
 def forward_backward_ok(forward: np.ndarray, backward: np.ndarray) -> np.ndarray:
@@ -83,10 +138,12 @@ def pool_over_segments(votes: np.ndarray, depth: np.ndarray, rel_step: float, fr
 
 
 def dynamic_masks(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray, flow_fn,
-                  gaps: tuple[int, ...] = (1, 2, 4), tau_px: float = 1.0, tau_rel: float = 0.15,
-                  segment_rel_step: float = 0.04, segment_fraction: float = 0.3, opening_px: int = 3,
-                  progress=None) -> np.ndarray:
-    """Bool ``[T, H, W]``, True = moving, for frames ``rgb [T, H, W, 3]`` with depth, K and poses."""
+                  gaps: tuple[int, ...] = (2, 4), tau_px: float = 0.5, tau_rel: float = 0.05,
+                  depth_tolerance: float = 0.0, segment_rel_step: float = 0.04, segment_fraction: float = 0.3,
+                  opening_px: int = 3, closing_px: int = 5, progress=None) -> np.ndarray:
+    """Bool ``[T, H, W]``, True = moving, for frames ``rgb [T, H, W, 3]`` with depth, K and poses;
+    ``segment_fraction=0`` pools with a ``closing_px`` closing instead of depth segments (``closing_px=0``:
+    neither)."""
     count = len(rgb)
     flows: dict[tuple[int, int], np.ndarray] = {}
 
@@ -96,6 +153,7 @@ def dynamic_masks(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, cam_from_wo
         return flows[(a, b)]
 
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (opening_px, opening_px))
+    closing = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (closing_px, closing_px)) if closing_px else None
     out = np.zeros(depth.shape, bool)
     for i in range(count):
         votes = np.zeros(depth.shape[1:], np.int32)
@@ -103,15 +161,18 @@ def dynamic_masks(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, cam_from_wo
         world_from_i = np.linalg.inv(cam_from_world[i])
         for j in partners(i, count, gaps):
             measured = flow(i, j)
-            rigid = rigid_flow(depth[i], K[i], K[j], cam_from_world[j] @ world_from_i)
-            ok = forward_backward_ok(measured, flow(j, i)) & np.isfinite(rigid).all(-1)
-            residual = np.linalg.norm(measured - np.nan_to_num(rigid), axis=-1)
-            moving = residual > np.maximum(tau_px, tau_rel * np.linalg.norm(np.nan_to_num(rigid), axis=-1))
+            residual, rigid = static_residual(measured, depth[i], K[i], K[j], cam_from_world[j] @ world_from_i,
+                                              depth_tolerance)
+            ok = forward_backward_ok(measured, flow(j, i)) & np.isfinite(residual)
+            moving = np.nan_to_num(residual) > np.maximum(tau_px,
+                                                          tau_rel * np.linalg.norm(np.nan_to_num(rigid), axis=-1))
             votes += moving & ok
             voters += ok
         mask = (voters > 0) & (2 * votes >= np.maximum(voters, 1))
         if segment_fraction > 0:
             mask = pool_over_segments(mask, depth[i], segment_rel_step, segment_fraction)
+        elif closing is not None:
+            mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, closing).astype(bool)
         out[i] = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
         # release flows no later frame needs
         for key in [k for k in flows if max(k) < i - max(gaps)]:

@@ -59,12 +59,19 @@ class EstimateConfig(BaseModel):
     flow: Literal["dis", "raft"] = Field("dis", description="Optical flow backend of the dynamic masks.")
     weights_dir: Path | None = Field(None, description="Folder of local model weights for learned backends "
                                                        "(RAFT: raft_large_C_T_SKHT_V2-ff5fadd5.pth).")
-    mask_gaps: tuple[int, ...] = Field((1, 2, 4), description="Frame gaps the masks compare flow over, both ways.")
-    mask_tau_px: float = Field(1.0, gt=0, description="Flow residual (px) below which a pixel is static.")
-    mask_tau_rel: float = Field(0.15, ge=0, description="... or below this fraction of the camera-motion flow.")
+    mask_gaps: tuple[int, ...] = Field((2, 4), description="Frame gaps the masks compare flow over, both ways.")
+    mask_tau_px: float = Field(0.5, gt=0, description="Flow residual (px) below which a pixel is static.")
+    mask_tau_rel: float = Field(0.05, ge=0, description="... or below this fraction of the camera-motion flow.")
+    mask_depth_tolerance: float = Field(0.0, ge=0, description="The masks' residual is to the flows of a static "
+                                                               "point with depth within this factor (1 + e) of "
+                                                               "the dataset's depth.")
+    mask_estimated_depth_tolerance: float = Field(1.0, ge=0, description="... of estimated depth (plane sweep, "
+                                                                         "learned, constant), wrong on moving "
+                                                                         "objects.")
     mask_segment_fraction: float = Field(0.3, ge=0, le=1, description="Depth segments with at least this "
                                                                       "fraction of moving pixels are moving "
-                                                                      "(0 = per-pixel votes only).")
+                                                                      "(0 = a closing instead); not with "
+                                                                      "plane-sweep depth, whose segments leak.")
     colmap: ColmapConfig = Field(ColmapConfig(), description="pycolmap structure from motion.")
     focal_check: FocalCheckConfig = Field(FocalCheckConfig(), description="Checks of a self-calibrated focal "
                                                                           "length (focal.py).")
@@ -146,7 +153,8 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
     if train.dynamic_mask is None and cfg.dynamic_mask in ("auto", "flow"):
         flow = make_flow(cfg.flow, cfg.weights_dir)
         masks = dynamic_masks(rgb, depth, result.intrinsics, result.cam_from_world, flow, gaps=cfg.mask_gaps,
-                              tau_px=cfg.mask_tau_px, tau_rel=cfg.mask_tau_rel, segment_fraction=0.0,
+                              tau_px=cfg.mask_tau_px, tau_rel=cfg.mask_tau_rel,
+                              depth_tolerance=cfg.mask_estimated_depth_tolerance, segment_fraction=0.0,
                               progress=progress)  # constant depth has no segments
         updates["dynamic_mask"] = store.put_array(masks, "dynamic mask bool [N, H, W], True = moving object "
                                                          f"(flow '{cfg.flow}' vs camera rotation)")
@@ -243,6 +251,7 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
             sparse = [(uv, z * scale) for uv, z in sparse]
             estimated["poses"] += f", scaled x{scale:.4g} to the dataset's depth"
     depth_ref = train.depth_m
+    swept = False  # plane-sweep depth: wrong on moving objects, so the masks tolerate it and skip its segments
     if cfg.depth == "learned":
         if sparse is None:
             raise StageError(f"scene {scene.source.name}: learned depth is aligned to the SfM points, and the poses "
@@ -276,6 +285,7 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
         unit = "metres" if metric else "SfM scene units"
         depth_ref = updates["depth_m"] = store.put_array(depth, f"z-depth float32 [N, H, W], {unit}, plane sweep")
         estimated["depth"] = f"planesweep ({confident.mean():.0%} confident, rest filled)"
+        swept = True
 
     use_dataset_masks = cfg.dynamic_mask in ("auto", "dataset") and train.dynamic_mask is not None
     if cfg.dynamic_mask == "flow" or (cfg.dynamic_mask == "auto" and not use_dataset_masks):
@@ -284,8 +294,10 @@ def _complete(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, p
         masks = dynamic_masks(np.asarray(rgb), np.asarray(store.get_array(depth_ref, mmap=True)),
                               store.get_array(k_ref), store.get_array(pose_ref),
                               make_flow(cfg.flow, cfg.weights_dir), gaps=cfg.mask_gaps, tau_px=cfg.mask_tau_px,
-                              tau_rel=cfg.mask_tau_rel, segment_fraction=cfg.mask_segment_fraction,
-                              progress=progress)
+                              tau_rel=cfg.mask_tau_rel,
+                              depth_tolerance=cfg.mask_estimated_depth_tolerance if "depth_m" in updates
+                              else cfg.mask_depth_tolerance,
+                              segment_fraction=0.0 if swept else cfg.mask_segment_fraction, progress=progress)
         updates["dynamic_mask"] = store.put_array(masks, "dynamic mask bool [N, H, W], True = moving object "
                                                          f"(flow '{cfg.flow}' vs camera motion)")
         estimated["dynamic_mask"] = f"flow-{cfg.flow}"

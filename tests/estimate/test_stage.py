@@ -5,7 +5,9 @@ import pytest
 
 from pastel_core.errors import StageError
 from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
+from pastel_core.estimate.flow import DisFlow
 from pastel_core.estimate.focal import FocalCheckConfig
+from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.stage import EstimateConfig, estimate_stage
 from pastel_core.evaluate.holdout import HoldoutConfig, rejoin_holdout
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
@@ -97,9 +99,23 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     assert masks.shape == (16, 120, 160) and masks.mean() < 0.2
 
 
-@pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks are poor on a 16-frame clip (IoU "
-                                        "0.005: the self-calibrated focal is 21% off, and the rigid-flow error "
-                                        "drowns the residual test; docs/inputs.md)")
+def test_fully_estimated_masks_tolerate_the_estimated_depth(estimated_video, demo_train):
+    """The plane sweep's depth explains much of a moving object's motion as parallax, and its edges do not
+    follow the objects: the residual to the one rigid flow, pooled over its depth segments, finds almost
+    none of them, where the stage's depth tolerance and closing find them at a high precision."""
+    _, out, store = estimated_video
+    train, truth = rejoin_holdout(out, store), demo_train["mask"][:16]
+    masks = store.get_array(train.dynamic_mask)
+    args = (store.get_array(train.rgb), store.get_array(train.depth_m), store.get_array(train.intrinsics),
+            store.get_array(train.cam_from_world), DisFlow())
+    rigid_only = dynamic_masks(*args, depth_tolerance=0.0, segment_fraction=0.3)
+    assert iou(masks, truth) > 5 * iou(rigid_only, truth)
+    assert (masks & truth).sum() > 0.8 * masks.sum()  # precision: the static room stays static
+
+
+@pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks miss half the moving pixels of a "
+                                        "16-frame clip (IoU 0.46): motion along the epipolar lines is explained "
+                                        "away by the plane sweep's depth; docs/inputs.md")
 def test_fully_estimated_masks_find_the_moving_object(estimated_video, demo_train):
     """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth. Strict: when the
     chain improves enough, this test fails until the xfail is removed."""

@@ -43,8 +43,11 @@ Measured on the ``demo`` scene at 1x (DIS; IoU against the true masks):
 |---|---|---|---|
 | the dataset's | 16 | 0.71 | 0.97 (e = 0, depth segments; 0.94 with e = 0.3) |
 | the dataset's | 48 | 0.88 | 0.99 (e = 0, depth segments; 0.98 with e = 0.3) |
-| estimated (SfM, plane sweep) | 16 | 0.007 | 0.46 (e = 1, closing; 0.03 with e = 0.3 and depth segments) |
-| estimated (SfM, plane sweep) | 48 | 0.22 | 0.70 (e = 1, closing; 0.36 with e = 0.3 and depth segments) |
+| estimated (SfM, plane sweep), one round | 16 | 0.007 | 0.46 (e = 1, closing; 0.03 with e = 0.3 and depth segments) |
+| estimated (SfM, plane sweep), one round | 48 | 0.22 | 0.70 (e = 1, closing; 0.36 with e = 0.3 and depth segments) |
+
+The estimate stage's second round (SfM with its features off these masks)
+takes the estimated rows to 0.51 and 0.71 (docs/inputs.md).
 
 With learned depth (not measured: no weights here) the stage uses e = 1 and
 the depth segments.

@@ -22,7 +22,8 @@ abs-rel of 6 to 16%, where one thread gives 1.5% and 17% every time.
 Frames SfM leaves unregistered between registered ones get poses
 interpolated (SLERP and linear) from their registered neighbours; fewer than
 ``min_registered_fraction`` registered frames, or none at all (a camera that
-only rotates, too little texture), is a ``StageError`` saying so.
+only rotates, too little texture), is a ``RegistrationError`` (a ``StageError``)
+saying so.
 """
 
 import dataclasses
@@ -44,6 +45,10 @@ from pastel_core.geometry.camera import scale_intrinsics
 from pastel_core.geometry.se3 import interpolate_cam_from_world
 
 log = logging.getLogger(__name__)
+
+
+class RegistrationError(StageError):
+    """Structure from motion registered no frame, or too few of them."""
 
 
 class ColmapConfig(BaseModel):
@@ -199,7 +204,7 @@ def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: Col
         (tmp / "sparse").mkdir()
         models = pycolmap.incremental_mapping(database, images, tmp / "sparse", options)
     if not models:
-        raise StageError(f"scene {name}: structure from motion registered no frame of {count} (a camera that "
+        raise RegistrationError(f"scene {name}: structure from motion registered no frame of {count} (a camera that "
                          "only rotates, too little texture, or too little overlap between frames)")
     return max(models.values(), key=lambda r: r.num_reg_images())
 
@@ -225,7 +230,7 @@ def _result(rec, count: int, known_K: np.ndarray | None, cfg: ColmapConfig, name
         sparse[i] = (uv, z)
     fraction = registered.mean()
     if fraction < cfg.min_registered_fraction:
-        raise StageError(f"scene {name}: structure from motion registered {registered.sum()} of {count} frames "
+        raise RegistrationError(f"scene {name}: structure from motion registered {registered.sum()} of {count} frames "
                          f"(< {cfg.min_registered_fraction:.0%}); the camera may only rotate, or the frames have "
                          "too little texture or overlap")
     poses = _fill_unregistered(poses, registered)

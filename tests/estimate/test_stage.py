@@ -71,10 +71,12 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     assert scene.poses_method is None and (out.poses_method, out.registered_fraction) == ("colmap", 1.0)
     check = out.camera_check  # measured over every input frame, the held-out ones too: 0.15 px
     assert check.trusted and len(check.residual_px) == 16 and check.median_px < 0.5
-    # the clip's self-calibrated focal length is 21% too long (184.5 px, true 152); the even and the odd
-    # frames alone give 176.3 and 171.2 px, so the check says so (and the residual flow cannot: docs/inputs.md)
+    # the clip's self-calibrated focal length is 15% too long (174.8 px, true 152) with SfM's features on the
+    # moving objects, 8% (164.4 px) once the second round keeps them off the first round's masks; the even and
+    # the odd frames alone still disagree by 19%, so the check says so (the residual flow cannot: docs/inputs.md)
+    assert out.estimated["dynamic_mask"] == "flow-dis (2 rounds with SfM)"
     focal = out.focal_check
-    assert abs(focal.focal_px - 152.0) / 152.0 > 0.1 and not focal.confident and focal.spread > 0.05
+    assert abs(focal.focal_px - 152.0) / 152.0 > 0.03 and not focal.confident and focal.spread > 0.05
     assert focal.used == "self-calibrated" and out.estimated["intrinsics"].startswith("colmap (not confirmed")
     names = scene.splits["train"].item_ids
     held = out.splits["holdout"]
@@ -114,7 +116,7 @@ def test_fully_estimated_masks_tolerate_the_estimated_depth(estimated_video, dem
 
 
 @pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks miss half the moving pixels of a "
-                                        "16-frame clip (IoU 0.46): motion along the epipolar lines is explained "
+                                        "16-frame clip (IoU 0.51): motion along the epipolar lines is explained "
                                         "away by the plane sweep's depth; docs/inputs.md")
 def test_fully_estimated_masks_find_the_moving_object(estimated_video, demo_train):
     """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth. Strict: when the
@@ -132,6 +134,22 @@ def test_dataset_masks_required_but_absent(demo_train, tmp_path):
         update={"dynamic_mask": None})}})
     with pytest.raises(StageError, match="dynamic_mask='dataset' but the dataset has none"):
         estimate_stage(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), HoldoutConfig(), store)
+
+
+@pytest.mark.e2e  # a second estimate of the 16-frame clip, with one round: 20 s
+def test_a_second_round_with_sfm_features_off_the_moving_regions_improves_the_cameras(estimated_video, demo_train):
+    """SfM's features on the moving objects bias the cameras; the second round keeps them off the first
+    round's masks (docs/inputs.md: ATE 0.99% -> 0.51% of the path, focal error 15% -> 8%)."""
+    scene, twice, store = estimated_video
+    once = estimate_stage(scene, EstimateConfig(mask_rounds=1), HoldoutConfig(every=8), store)
+    assert once.estimated["dynamic_mask"] == "flow-dis"
+    truth = demo_train["cam_from_world"][:16]
+    errors = {}
+    for label, out in (("once", once), ("twice", twice)):
+        train = rejoin_holdout(out, store)
+        errors[label] = (trajectory_error(store.get_array(train.cam_from_world), truth).ate_fraction,
+                         abs(float(store.get_array(train.intrinsics)[0, 0, 0]) - 152.0))
+    assert errors["twice"][0] < 0.8 * errors["once"][0] and errors["twice"][1] < errors["once"][1], errors
 
 
 @pytest.mark.e2e  # two SfM runs of a 16-frame clip: 30 s

@@ -14,8 +14,20 @@ held-out frame, the next one out):
    sigma 1;
 4. the depth is the best plane refined by a parabola through its neighbours;
    pixels whose best ZNCC is below ``min_zncc`` are unconfident;
-5. unconfident pixels are filled from the confident ones and the sparse SfM
+5. geometric consistency, once every frame is swept: a confident pixel stays
+   confident when its 3D point, moved into at least ``consistency_min`` of
+   the frames i +- 1, i +- 2 (never a held-out one), lands on a swept depth
+   within ``consistency_rel`` of its own (COLMAP's fusion test);
+6. unconfident pixels are filled from the confident ones and the sparse SfM
    points by normalised convolution at growing Gaussian scales.
+
+The consistency test drops what one frame's matching got wrong and its
+neighbours do not confirm. On the ``demo`` frames as a video through the
+estimate stage (SfM poses, unknown intrinsics) it took the static abs-rel from
+4.1% to 2.9% on 48 frames (one round of SfM and masks; 3.7% to 2.4% with
+two), and from 12.9% to 12.7% on 16, where the error left is systematic (the
+self-calibrated focal length is 15% off). About 62% of the pixels stay
+confident, against 80% before.
 
 Measured on the ``demo`` scene at 1x (160x120, 48 frames) with pycolmap's
 poses, scale from the sparse points (``pastel bench estimate``): abs-rel on
@@ -39,6 +51,12 @@ class PlaneSweepConfig(BaseModel):
     window_px: int = Field(7, ge=3, description="ZNCC window (odd).")
     min_zncc: float = Field(0.8, ge=-1, le=1, description="Best ZNCC below which a pixel is filled instead.")
     best_of: int = Field(2, ge=1, description="Average the cost of this many best sources per pixel.")
+    consistency_offsets: tuple[int, ...] = Field((-2, -1, 1, 2), description="Frames the geometric consistency "
+                                                                              "test checks a depth against.")
+    consistency_rel: float = Field(0.02, gt=0, description="Relative depth difference within which a "
+                                                           "neighbour confirms a pixel's depth.")
+    consistency_min: int = Field(2, ge=0, description="Neighbours that must confirm a confident depth "
+                                                      "(0 = no test; fewer when the clip has fewer).")
 
 
 def _grey(rgb: np.ndarray) -> np.ndarray:
@@ -116,6 +134,36 @@ def plane_sweep(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray, i: i
     return (1.0 / inv).astype(np.float32), (1.0 - c1).astype(np.float32)
 
 
+def consistent_depth(depth: np.ndarray, confident: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
+                     cfg: PlaneSweepConfig, excluded: frozenset[int] = frozenset()) -> np.ndarray:
+    """Bool ``[T, H, W]``: the ``confident`` pixels whose depth at least ``cfg.consistency_min`` neighbouring
+    frames confirm: the pixel's 3D point, moved into neighbour j, has a depth within ``consistency_rel`` of
+    j's swept depth where it lands (j's own confident or not: a neighbour's fill never confirms)."""
+    if cfg.consistency_min == 0:
+        return confident
+    count, height, width = depth.shape
+    ys, xs = np.mgrid[0:height, 0:width].astype(np.float64)
+    pixels = np.stack([xs, ys, np.ones_like(xs)], -1)
+    out = np.zeros_like(confident)
+    for i in range(count):
+        points = (pixels @ np.linalg.inv(K[i]).T) * depth[i][..., None]
+        world_from_i = np.linalg.inv(cam_from_world[i])
+        partners = source_frames(i, count, cfg.consistency_offsets, excluded)
+        votes = np.zeros((height, width), np.int32)
+        for j in partners:
+            j_from_i = cam_from_world[j] @ world_from_i
+            in_j = points @ j_from_i[:3, :3].T + j_from_i[:3, 3]
+            z = in_j[..., 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                uv = (in_j @ K[j].T)[..., :2] / z[..., None]
+            uv = np.where(np.isfinite(uv), uv, -1.0).astype(np.float32)
+            theirs = cv2.remap(depth[j], uv[..., 0], uv[..., 1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                               borderValue=0.0)
+            votes += (theirs > 0) & (z > 0) & (np.abs(z - theirs) < cfg.consistency_rel * theirs)
+        out[i] = confident[i] & (votes >= min(cfg.consistency_min, len(partners)))
+    return out
+
+
 def fill_depth(depth: np.ndarray, weight: np.ndarray, max_sigma: float = 64.0) -> np.ndarray:
     """Fill pixels of zero ``weight`` by normalised convolution, doubling the Gaussian scale until none is left."""
     out = np.where(weight > 0, depth, 0.0).astype(np.float32)
@@ -153,12 +201,18 @@ def multiview_depth(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
     else:
         near, far = depth_range([z for _, z in sparse])
     count, height, width = rgb.shape[:3]
-    depth = np.zeros((count, height, width), np.float32)
+    swept = np.zeros((count, height, width), np.float32)
     confident = np.zeros((count, height, width), bool)
     for i in range(count):
-        swept, score = plane_sweep(rgb, K, cam_from_world, i, near, far, cfg, excluded)
-        weight = (score >= cfg.min_zncc).astype(np.float32)
-        sweep = np.where(weight > 0, swept, 0.0)
+        swept[i], score = plane_sweep(rgb, K, cam_from_world, i, near, far, cfg, excluded)
+        confident[i] = score >= cfg.min_zncc
+        if progress is not None:
+            progress(i + 1, count, {})
+    confident = consistent_depth(swept, confident, K, cam_from_world, cfg, excluded)
+    depth = np.zeros((count, height, width), np.float32)
+    for i in range(count):
+        weight = confident[i].astype(np.float32)
+        sweep = np.where(confident[i], swept[i], 0.0)
         uv, z = sparse[i]
         if len(z):  # SfM points are exact where they exist: they overwrite the sweep
             col = np.clip(np.round(uv[:, 0]).astype(int), 0, width - 1)
@@ -168,6 +222,4 @@ def multiview_depth(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
             weight[row[keep], col[keep]] = 1.0
         depth[i] = fill_depth(sweep, weight)
         confident[i] = weight > 0
-        if progress is not None:
-            progress(i + 1, count, {})
     return depth, confident

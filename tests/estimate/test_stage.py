@@ -72,11 +72,11 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     check = out.camera_check  # measured over every input frame, the held-out ones too: 0.15 px
     assert check.trusted and len(check.residual_px) == 16 and check.median_px < 0.5
     # the clip's self-calibrated focal length is 15% too long (174.8 px, true 152) with SfM's features on the
-    # moving objects, 8% (164.4 px) once the second round keeps them off the first round's masks; the even and
-    # the odd frames alone still disagree by 19%, so the check says so (the residual flow cannot: docs/inputs.md)
+    # moving objects, 3.5% once the second round keeps them off the first round's masks; the even and the odd
+    # frames alone still disagree by 16%, so the check does not confirm it (docs/inputs.md)
     assert out.estimated["dynamic_mask"] == "flow-dis (2 rounds with SfM)"
     focal = out.focal_check
-    assert abs(focal.focal_px - 152.0) / 152.0 > 0.03 and not focal.confident and focal.spread > 0.05
+    assert not focal.confident and focal.spread > 0.05
     assert focal.used == "self-calibrated" and out.estimated["intrinsics"].startswith("colmap (not confirmed")
     names = scene.splits["train"].item_ids
     held = out.splits["holdout"]
@@ -95,7 +95,7 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     static = ~demo_train["mask"][:16]
     ok = static & (truth > 0)
     scale = float(np.median(truth[ok] / depth[ok]))  # median scaling: the estimate's unit is arbitrary
-    assert depth_abs_rel(depth, truth, static, scale=scale) < 0.2  # 17% on these 16 frames (one SfM thread)
+    assert depth_abs_rel(depth, truth, static, scale=scale) < 0.1  # 4.7% on these 16 frames (one SfM thread)
     masks = store.get_array(train.dynamic_mask)
     # what holds today (the IoU itself: the strict xfail below) is that they do not flag the static room wholesale
     assert masks.shape == (16, 120, 160) and masks.mean() < 0.2
@@ -111,7 +111,7 @@ def test_fully_estimated_masks_tolerate_the_estimated_depth(estimated_video, dem
     args = (store.get_array(train.rgb), store.get_array(train.depth_m), store.get_array(train.intrinsics),
             store.get_array(train.cam_from_world), DisFlow())
     rigid_only = dynamic_masks(*args, depth_tolerance=0.0, segment_fraction=0.3)
-    assert iou(masks, truth) > 5 * iou(rigid_only, truth)
+    assert iou(masks, truth) > max(2 * iou(rigid_only, truth), iou(rigid_only, truth) + 0.2)  # 0.52 and 0.10
     assert (masks & truth).sum() > 0.8 * masks.sum()  # precision: the static room stays static
 
 

@@ -40,6 +40,7 @@ def test_trajectory_error_is_zero_for_a_similar_trajectory(demo_train):
     assert err.ate_rms < 1e-9 and err.rotation_deg < 1e-5 and err.scale == pytest.approx(1 / 0.3)
 
 
+@pytest.mark.e2e  # SfM of 48 frames: 40 s (the fast tier's SfM is the 16-frame clip of test_stage.py)
 def test_colmap_registers_the_demo_frames(demo_train):
     d = demo_train
     result = estimate_poses(d["rgb"], None, ColmapConfig())

@@ -54,12 +54,13 @@ def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_pa
 @pytest.fixture(scope="module")
 def estimated_video(demo_train, tmp_path_factory):
     """The demo scene's first 16 frames as a plain image sequence, everything estimated, frames 4 and 12 held
-    out as the holdout protocol does (once per module)."""
+    out as the holdout protocol does (once per module). One round of cameras, depth and masks keeps the fast
+    tier fast; the long tier's test below runs the default two and compares."""
     tmp_path = tmp_path_factory.mktemp("video")
     images = export.export_images(demo_train["root"], tmp_path / "frames")
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     scene = ingest_stage(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
-    return scene, estimate_stage(scene, EstimateConfig(), HoldoutConfig(every=8), store), store
+    return scene, estimate_stage(scene, EstimateConfig(mask_rounds=1), HoldoutConfig(every=8), store), store
 
 
 def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
@@ -72,9 +73,9 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     check = out.camera_check  # measured over every input frame, the held-out ones too: 0.15 px
     assert check.trusted and len(check.residual_px) == 16 and check.median_px < 0.5
     # the clip's self-calibrated focal length is 15% too long (174.8 px, true 152) with SfM's features on the
-    # moving objects, 3.5% once the second round keeps them off the first round's masks; the even and the odd
-    # frames alone still disagree by 16%, so the check does not confirm it (docs/inputs.md)
-    assert out.estimated["dynamic_mask"] == "flow-dis (2 rounds with SfM)"
+    # moving objects (3.5% once a second round keeps them off the first round's masks); the even and the odd
+    # frames alone disagree by 10.6%, so the check does not confirm it (docs/inputs.md)
+    assert out.estimated["dynamic_mask"] == "flow-dis"
     focal = out.focal_check
     assert not focal.confident and focal.spread > 0.05
     assert focal.used == "self-calibrated" and out.estimated["intrinsics"].startswith("colmap (not confirmed")
@@ -95,7 +96,7 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     static = ~demo_train["mask"][:16]
     ok = static & (truth > 0)
     scale = float(np.median(truth[ok] / depth[ok]))  # median scaling: the estimate's unit is arbitrary
-    assert depth_abs_rel(depth, truth, static, scale=scale) < 0.1  # 4.7% on these 16 frames (one SfM thread)
+    assert depth_abs_rel(depth, truth, static, scale=scale) < 0.2  # 12.7% after one round, 4.7% after two
     masks = store.get_array(train.dynamic_mask)
     # what holds today (the IoU itself: the strict xfail below) is that they do not flag the static room wholesale
     assert masks.shape == (16, 120, 160) and masks.mean() < 0.2
@@ -111,13 +112,13 @@ def test_fully_estimated_masks_tolerate_the_estimated_depth(estimated_video, dem
     args = (store.get_array(train.rgb), store.get_array(train.depth_m), store.get_array(train.intrinsics),
             store.get_array(train.cam_from_world), DisFlow())
     rigid_only = dynamic_masks(*args, depth_tolerance=0.0, segment_fraction=0.3)
-    assert iou(masks, truth) > max(2 * iou(rigid_only, truth), iou(rigid_only, truth) + 0.2)  # 0.52 and 0.10
+    assert iou(masks, truth) > max(2 * iou(rigid_only, truth), iou(rigid_only, truth) + 0.2)
     assert (masks & truth).sum() > 0.8 * masks.sum()  # precision: the static room stays static
 
 
 @pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks miss half the moving pixels of a "
-                                        "16-frame clip (IoU 0.51): motion along the epipolar lines is explained "
-                                        "away by the plane sweep's depth; docs/inputs.md")
+                                        "16-frame clip (IoU 0.46; 0.52 after two rounds): motion along the epipolar "
+                                        "lines is explained away by the plane sweep's depth; docs/inputs.md")
 def test_fully_estimated_masks_find_the_moving_object(estimated_video, demo_train):
     """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth. Strict: when the
     chain improves enough, this test fails until the xfail is removed."""
@@ -136,13 +137,14 @@ def test_dataset_masks_required_but_absent(demo_train, tmp_path):
         estimate_stage(no_masks, EstimateConfig(dynamic_mask="dataset", poses="dataset"), HoldoutConfig(), store)
 
 
-@pytest.mark.e2e  # a second estimate of the 16-frame clip, with one round: 20 s
+@pytest.mark.e2e  # a second estimate of the 16-frame clip, with the default two rounds: 45 s
 def test_a_second_round_with_sfm_features_off_the_moving_regions_improves_the_cameras(estimated_video, demo_train):
     """SfM's features on the moving objects bias the cameras; the second round keeps them off the first
-    round's masks (docs/inputs.md: ATE 0.99% -> 0.51% of the path, focal error 15% -> 8%)."""
-    scene, twice, store = estimated_video
-    once = estimate_stage(scene, EstimateConfig(mask_rounds=1), HoldoutConfig(every=8), store)
-    assert once.estimated["dynamic_mask"] == "flow-dis"
+    round's masks (docs/inputs.md: ATE 0.99% -> 0.33% of the path, focal error 15% -> 3.5%)."""
+    scene, once, store = estimated_video
+    twice = estimate_stage(scene, EstimateConfig(), HoldoutConfig(every=8), store)
+    assert twice.estimated["dynamic_mask"] == "flow-dis (2 rounds with SfM)"
+    assert twice.estimated["poses"].endswith("SfM features off the moving regions of round 1")
     truth = demo_train["cam_from_world"][:16]
     errors = {}
     for label, out in (("once", once), ("twice", twice)):
@@ -157,7 +159,7 @@ def test_a_degenerate_focal_length_fails_loudly_or_falls_back_to_the_given_field
     """A self-calibration outside the plausible field of view (here: a plausible range the true 55.5 degrees
     misses) is an error naming the fix; with ingest.casual.fov_deg the cameras use it instead."""
     images = export.export_images(demo_train["root"], tmp_path / "frames")
-    cfg = EstimateConfig(focal_check=FocalCheckConfig(min_fov_deg=80.0))
+    cfg = EstimateConfig(focal_check=FocalCheckConfig(min_fov_deg=80.0), mask_rounds=1)  # the focal is round 1's
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     scene = ingest_stage(describe_scene(images), IngestConfig(casual=CasualConfig(max_frames=16)), store)
     with pytest.raises(StageError, match=r"cannot be trusted: field of view .* outside the plausible 80 to 120 deg.*"

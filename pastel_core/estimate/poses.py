@@ -204,8 +204,8 @@ def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: Col
         (tmp / "sparse").mkdir()
         models = pycolmap.incremental_mapping(database, images, tmp / "sparse", options)
     if not models:
-        raise RegistrationError(f"scene {name}: structure from motion registered no frame of {count} (a camera that "
-                         "only rotates, too little texture, or too little overlap between frames)")
+        raise RegistrationError(f"scene {name}: structure from motion registered no frame of {count} (a camera "
+                                "that only rotates, too little texture, or too little overlap between frames)")
     return max(models.values(), key=lambda r: r.num_reg_images())
 
 
@@ -230,9 +230,9 @@ def _result(rec, count: int, known_K: np.ndarray | None, cfg: ColmapConfig, name
         sparse[i] = (uv, z)
     fraction = registered.mean()
     if fraction < cfg.min_registered_fraction:
-        raise RegistrationError(f"scene {name}: structure from motion registered {registered.sum()} of {count} frames "
-                         f"(< {cfg.min_registered_fraction:.0%}); the camera may only rotate, or the frames have "
-                         "too little texture or overlap")
+        raise RegistrationError(f"scene {name}: structure from motion registered {registered.sum()} of {count} "
+                                f"frames (< {cfg.min_registered_fraction:.0%}); the camera may only rotate, or the "
+                                "frames have too little texture or overlap")
     poses = _fill_unregistered(poses, registered)
     K_all = np.repeat((known_K[:1] if known_K is not None else K_est[None]), count, axis=0)
     errors = [pt.error for pt in rec.points3D.values()]

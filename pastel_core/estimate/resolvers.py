@@ -98,7 +98,8 @@ def _confirm_focal(scene: SceneArtifact, cfg: EstimateConfig, rgb: np.ndarray, m
 def resolve_poses(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, rgb: np.ndarray,
                   moving: np.ndarray | None, est: Estimates) -> PoseResult:
     """Cameras by SfM (features kept off ``moving``), the focal length checked, the scale fixed from the
-    dataset's depth or normalised to a median sparse depth of 1. A ``StageError`` when SfM fails."""
+    dataset's depth or normalised to a median sparse depth of 1. A ``RegistrationError`` when SfM registers
+    too few frames, a ``StageError`` for an implausible focal length with no field of view to fall back to."""
     train, name = scene.splits["train"], scene.source.name
     known_K = None if train.intrinsics is None else store.get_array(train.intrinsics)
     verdict = None

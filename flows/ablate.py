@@ -20,7 +20,7 @@ from pastel_core.artifacts.jobs import AblationRow, AblationTable, SceneStatus
 from pastel_core.artifacts.report import RunReport
 from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.store import StoreSpec
-from pastel_core.jobs.ablation import GROUPS, ablation_markdown, orderings, paper_row, select_variants
+from pastel_core.jobs.ablation import ABLATE_GROUPS, ablation_markdown, orderings, paper_row, select_variants
 from pastel_core.jobs.benchmark import params_digest
 from pastel_core.params import ReconstructParams, with_overrides
 from tasks.publish import artifact_key
@@ -41,7 +41,7 @@ def _report(run_dir: Path) -> RunReport | None:
 def ablate(
     scene: Path, out: Path, store: StoreSpec,
     params: ReconstructParams = ReconstructParams(),  # noqa: B008
-    groups: tuple[str, ...] = GROUPS,
+    groups: tuple[str, ...] = ABLATE_GROUPS,
 ) -> AblationTable:
     """The ablation tables of ``groups`` (components, M, L, epsilon, depth noise, pose noise) on ``scene``."""
     logger = get_run_logger()

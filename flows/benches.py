@@ -46,6 +46,14 @@ def _readings(args: argparse.Namespace) -> dict:
                               shapes=args.shapes, shape_seeds=args.shape_seeds)
 
 
+def _gaussians(args: argparse.Namespace) -> dict:
+    work = _prefect_work(args.work, "gaussians")
+    from flows.ablate import ablate
+
+    return _bench("gaussians")(work, ablate=ablate, preset=(args.presets or ["demo"])[0], seeds=args.seeds,
+                               shapes=args.shapes, shape_seeds=args.shape_seeds, groups=tuple(args.groups or ["4d"]))
+
+
 def _scale(args: argparse.Namespace) -> dict:
     work = _prefect_work(args.work, "scale")
     from flows.reconstruct import reconstruct_scene
@@ -66,6 +74,7 @@ BENCHES: dict[str, Callable[[argparse.Namespace], dict]] = {
     "panorama": lambda args: _bench("panorama")(args.scene),
     "coverage": lambda args: _bench("coverage")(args.presets or ["tiny", "demo"], args.seeds),
     "readings": _readings,
+    "gaussians": _gaussians,
     "warp": lambda args: _bench("warp")(args.scene),
     "prior": lambda args: _bench("prior")([args.scene] if args.scene else None),
     "raster": lambda args: _bench("raster")(),

@@ -9,7 +9,8 @@
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--shape room, --layout video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
-    pastel bench {synth,panorama,coverage,readings,warp,prior,raster,pipeline,scale,gpu,estimate,reliability}
+    pastel bench {synth,panorama,coverage,readings,gaussians,warp,prior,raster,pipeline,scale,gpu,estimate,
+                  reliability}
                                                  benchmarks (JSON)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``
@@ -138,7 +139,8 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("scene", type=Path)
     p.add_argument("--out", type=Path, required=True, help="ablation folder: one run per variant, ablation.md")
     p.add_argument("--groups", nargs="+", default=None,
-                   help="tables to make: components M L epsilon 'depth noise' 'pose noise' (default: all)")
+                   help="tables to make: components M L epsilon 'depth noise' 'pose noise' readings (default: these; "
+                        "also 4d and steps, which pastel bench gaussians runs)")
     _add_common(p)
     _add_params(p)
 
@@ -181,11 +183,14 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--presets", nargs="+", default=None, help="synth: presets to time (default: tiny demo bench); "
                                                               "coverage: presets measured (default: tiny demo); scale: "
                                                               "the parameter preset (default: default)")
-    p.add_argument("--seeds", type=int, default=5, help="coverage: seeds 0..N-1 of each preset; readings: of the "
-                                                        "arc shape (default 5)")
-    p.add_argument("--shapes", nargs="+", default=None, choices=SHAPES[1:],
-                   help="readings: the other scene shapes (default: room tabletop orbit)")
-    p.add_argument("--shape-seeds", type=int, default=1, help="readings: seeds 0..N-1 of each other shape (default 1)")
+    p.add_argument("--seeds", type=int, default=5, help="coverage: seeds 0..N-1 of each preset; readings, gaussians: "
+                                                        "of the arc shape (default 5)")
+    p.add_argument("--shapes", nargs="*", default=None, choices=SHAPES[1:],
+                   help="readings, gaussians: the other scene shapes (default: room tabletop orbit; none: arc only)")
+    p.add_argument("--shape-seeds", type=int, default=1, help="readings, gaussians: seeds 0..N-1 of each other shape "
+                                                              "(default 1)")
+    p.add_argument("--groups", nargs="+", default=None, help="gaussians: the ablation groups run (default: 4d; "
+                                                             "steps: the fit's step count)")
     p.add_argument("--scene", type=Path, default=None, help="the scene to run on (default: generated)")
     p.add_argument("--work", type=Path, default=None, help="pipeline, reliability, scale, gpu: work folder "
                                                            "(default: a temporary one); scale rewrites "

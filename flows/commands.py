@@ -151,14 +151,14 @@ def cmd_nightly(args: argparse.Namespace) -> int:
 
 def cmd_ablate(args: argparse.Namespace) -> int:
     work, store = _setup(args, "ablate")
-    from pastel_core.jobs.ablation import GROUPS
+    from pastel_core.jobs.ablation import ABLATE_GROUPS
 
     params = _params(args)
     from flows.ablate import ablate
 
     with _progress(args):
         table = ablate(scene=args.scene.resolve(), out=args.out.resolve(), store=store, params=params,
-                       groups=tuple(args.groups or GROUPS))
+                       groups=tuple(args.groups or ABLATE_GROUPS))
     print((args.out.resolve() / "ablation.md").read_text())
     return 1 if any(r.status.value == "failed" for r in table.rows) else 0
 

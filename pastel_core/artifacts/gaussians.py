@@ -32,6 +32,8 @@ class RefineStats(BaseModel):
     invisible_fraction: float = Field(ge=0, le=1, description="Pixels the warp left empty, over all prior views.")
     unreliable_fraction: float = Field(ge=0, le=1, description="Pixels with SSIM(render, warp) below epsilon.")
     supervised_fraction: float = Field(ge=0, le=1, description="Pixels the prior supervises (M_refine).")
+    guarded_fraction: float | None = Field(None, ge=0, le=1, description="Gaussians the covisible guard keeps "
+                                                                         "from the prior (None: no guard).")
 
 
 class GaussianSceneArtifact(BaseModel):

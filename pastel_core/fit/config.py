@@ -24,9 +24,12 @@ class FitConfig(BaseModel):
     lr_position_final: float = Field(0.1, gt=0, le=1, description="Positions' learning rate at the last step, as a "
                                                                    "fraction of the first (exponential decay, 3DGS).")
     ssim_weight: float = Field(0.2, ge=0, le=1, description="Weight of (1 - SSIM) in the colour loss.")
-    depth_weight: float = Field(0.5, ge=0, description="Weight of the depth term.")
+    depth_weight: float = Field(2.0, ge=0, description="Weight of the depth term.")
     mask_weight: float = Field(0.5, ge=0, description="Weight of the dynamic-mask term.")
     motion_weight: float = Field(0.1, ge=0, description="Weight of the motion-basis acceleration term.")
+    rigidity_weight: float = Field(0.1, ge=0, description="Weight of the local-rigidity (isometry) term between "
+                                                          "neighbouring dynamic Gaussians.")
+    rigidity_neighbours: int = Field(8, ge=1, description="Neighbours per dynamic Gaussian in the rigidity term.")
     densify_every: int = Field(100, ge=1, description="Steps between densifications.")
     densify_from: int = Field(100, ge=0, description="First step that densifies.")
     densify_until: int = Field(450, ge=0, description="No densification from this step on.")

@@ -9,7 +9,11 @@ Per step, one training frame t (a fixed-seed permutation per epoch):
   frame's median depth (so the weight does not depend on the scene's scale);
 * mask: MSE between the rendered alpha of the dynamic Gaussians (an extra
   colour channel that is 1 on dynamic Gaussians) and the dynamic mask;
-* motion: the second difference over time of the motion bases.
+* motion: the second difference over time of the motion bases;
+* rigidity: the change of the distances between each dynamic Gaussian and
+  its nearest neighbours from the canonical frame to frame t
+  (``motion.isometry_loss``; the neighbours are found again after each
+  densification).
 
 Adam with per-parameter learning rates (position ones scaled by the scene
 extent, as 3DGS does); adaptive density control (``densify.py``) every
@@ -32,6 +36,7 @@ from pastel_core.fit.config import FitConfig
 from pastel_core.fit.ssim import ssim_mean
 from pastel_core.gaussians.densify import DensifyConfig, GradStats, densify_set
 from pastel_core.gaussians.model import GaussianScene
+from pastel_core.gaussians.motion import isometry_loss, nearest_neighbours
 from pastel_core.gaussians.rasterize import Rasterized, rasterize
 
 
@@ -113,8 +118,9 @@ def depth_loss(depth: Tensor, target: Tensor, scale: float | None = None) -> Ten
     return torch.where(valid, (depth - target).abs(), 0.0).sum() / (count * scale)
 
 
-def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int,
-              height: int) -> tuple[Tensor, dict[str, float], Rasterized]:
+def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int, height: int,
+              neighbours: Tensor | None = None) -> tuple[Tensor, dict[str, float], Rasterized]:
+    """The step's loss terms on ``view``; ``neighbours`` ([N_dynamic, k]) for the rigidity term."""
     g = scene.at_time(view.t)
     dynamic_flag = g.means.new_zeros(len(g.means), 1)
     dynamic_flag[g.num_static:] = 1.0
@@ -134,11 +140,17 @@ def view_loss(scene: GaussianScene, view: View, cfg: FitConfig, width: int,
         terms["mask"] = cfg.mask_weight * (dyn_alpha - view.dynamic_mask.float()).square().mean()
     if cfg.motion_weight > 0:
         terms["motion"] = cfg.motion_weight * scene.bases.acceleration_loss()
+    if cfg.rigidity_weight > 0 and neighbours is not None and len(scene.dynamic):
+        terms["rigidity"] = cfg.rigidity_weight * isometry_loss(scene.dynamic.means, g.means[g.num_static:],
+                                                                neighbours)
     total = sum(terms.values())
     return total, {k: float(v.detach()) for k, v in terms.items()}, out
 
 
 Sampler = Callable[[int], int]
+#: Called after each backward pass with the step's view index and the scene: may edit the gradients (the
+#: refinement's covisible guard drops some on trajectory views).
+GradientFilter = Callable[[int, GaussianScene], None]
 
 
 def epoch_sampler(num_views: int, generator: torch.Generator) -> Sampler:
@@ -182,9 +194,10 @@ class LoopOptions:
 
 def optimise(scene: GaussianScene, views: Callable[[int], View], cfg: FitConfig, options: LoopOptions, *,
              num_views: int, log: FitLog, progress: Callable[[int, int, dict], None] | None = None,
-             sampler: Sampler | None = None) -> GaussianScene:
+             sampler: Sampler | None = None, gradient_filter: GradientFilter | None = None) -> GaussianScene:
     """``options.steps`` Adam steps over views ``0 .. num_views - 1`` (``views(i)`` builds view i), in the order
-    of ``sampler(step)`` (default: one random permutation per epoch)."""
+    of ``sampler(step)`` (default: one random permutation per epoch); ``gradient_filter(i, scene)`` after each
+    backward pass."""
     steps, width, height, extent, start_step = (options.steps, options.width, options.height, options.extent,
                                                 options.start_step)
     with deterministic(scene.static.means.device):
@@ -195,6 +208,7 @@ def optimise(scene: GaussianScene, views: Callable[[int], View], cfg: FitConfig,
         device = scene.static.means.device
         stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
         sampler = sampler or epoch_sampler(num_views, gen)
+        neighbours = None
         for group in optimizer.param_groups:
             group["initial_lr"] = group["lr"]
         for step in range(start_step, start_step + steps):
@@ -202,10 +216,15 @@ def optimise(scene: GaussianScene, views: Callable[[int], View], cfg: FitConfig,
             for group in optimizer.param_groups:
                 if group.get("position"):
                     group["lr"] = group["initial_lr"] * decay
-            view = views(sampler(step))
+            index = sampler(step)
+            view = views(index)
             optimizer.zero_grad(set_to_none=True)
-            loss, terms, out = view_loss(scene, view, cfg, width, height)
+            if cfg.rigidity_weight > 0 and neighbours is None:
+                neighbours = nearest_neighbours(scene.dynamic.means.detach(), cfg.rigidity_neighbours)
+            loss, terms, out = view_loss(scene, view, cfg, width, height, neighbours)
             loss.backward()
+            if gradient_filter is not None:
+                gradient_filter(index, scene)
             optimizer.step()
             log.record(step, {"total": float(loss.detach()), **terms})
             if options.densify and out.means2d.grad is not None:
@@ -219,6 +238,7 @@ def optimise(scene: GaussianScene, views: Callable[[int], View], cfg: FitConfig,
                     events["gaussians"] = len(scene.static) + len(scene.dynamic)
                     log.events.append(events)
                     stats = GradStats.zeros(len(scene.static) + len(scene.dynamic), device)
+                    neighbours = None  # the dynamic set changed: its neighbours are found again
             if progress is not None:
                 progress(step + 1 - start_step, steps, terms)
         return scene

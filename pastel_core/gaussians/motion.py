@@ -70,3 +70,29 @@ class MotionBases(nn.Module):
             return self.transl.sum() * 0.0
         accel = lambda x: x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]  # noqa: E731
         return accel(self.rot6d).square().mean() + 2.0 * accel(self.transl).square().mean()
+
+
+def nearest_neighbours(points: Float[Tensor, "N 3"], k: int, chunk: int = 4096) -> Tensor:
+    """[N, k] indices of each point's ``k`` nearest other points (fewer points: all the others, repeated)."""
+    n = len(points)
+    k_eff = min(k, max(n - 1, 0))
+    if k_eff == 0:
+        return torch.zeros(n, 0, dtype=torch.long, device=points.device)
+    out = []
+    for start in range(0, n, chunk):
+        d = torch.cdist(points[start:start + chunk], points)
+        d[torch.arange(len(d)), torch.arange(start, start + len(d))] = float("inf")
+        out.append(d.topk(k_eff, largest=False).indices)
+    return torch.cat(out)
+
+
+def isometry_loss(canonical: Float[Tensor, "N 3"], moved: Float[Tensor, "N 3"], neighbours: Tensor) -> Tensor:
+    """Local rigidity: the mean absolute change of the distances between neighbouring Gaussians from the
+    canonical frame to frame t (the isometry term of Dynamic 3D Gaussians, Luiten et al. 2024), over the mean
+    canonical distance, so that it does not depend on the scene's scale; the canonical distances are
+    constants."""
+    if neighbours.numel() == 0:
+        return moved.sum() * 0.0
+    rest = (canonical[:, None] - canonical[neighbours]).norm(dim=-1).detach()
+    now = (moved[:, None] - moved[neighbours]).norm(dim=-1)
+    return (now - rest).abs().mean() / rest.mean().clamp_min(1e-12)

@@ -47,11 +47,25 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("readings", "alpha = 2 pi / M", {"panorama.alpha_deg": None}),
     Variant("readings", "start at c_m", {"trajectory.source_schedule": "from-start"}),
     Variant("readings", "Omega_R by distance", {"panorama.omega": "distance"}),
+    # The 4D scene's losses and the refinement's guard, each change alone, and all of them undone.
+    Variant("4d", "pastel's defaults", {}, True),
+    Variant("4d", "previous defaults", {"fit.depth_weight": 0.5, "fit.rigidity_weight": 0.0, "refine.guard": False}),
+    Variant("4d", "w/o covisible guard", {"refine.guard": False}),
+    Variant("4d", "w/o rigidity", {"fit.rigidity_weight": 0.0}),
+    Variant("4d", "depth weight 0.5", {"fit.depth_weight": 0.5}),
+    Variant("4d", "no SSIM term", {"fit.ssim_weight": 0.0}),
+    # The fit's length (densification over its first three quarters, as the default's 450 of 600).
+    *[Variant("steps", f"{n} steps", {} if n == 600 else {"fit.steps": n, "fit.densify_until": 3 * n // 4}, n == 600)
+      for n in (300, 600, 1200, 2400)],
 )
 
 GROUPS: tuple[str, ...] = tuple(dict.fromkeys(v.group for v in VARIANTS))
 #: Groups of pastel's own (no table of the paper to compare with).
-OWN_GROUPS: tuple[str, ...] = ("readings",)
+OWN_GROUPS: tuple[str, ...] = ("readings", "4d", "steps")
+#: Groups that tune the 4D scene (``pastel bench gaussians`` runs them); ``pastel ablate`` runs the others unless
+#: asked.
+TUNING_GROUPS: tuple[str, ...] = ("4d", "steps")
+ABLATE_GROUPS: tuple[str, ...] = tuple(g for g in GROUPS if g not in TUNING_GROUPS)
 #: Columns of the tables: (metric key, header).
 COLUMNS: tuple[tuple[str, str], ...] = (
     ("psnr", "PSNR"), ("ssim", "SSIM"), ("lpips", "LPIPS"), ("mpsnr", "mPSNR"), ("mssim", "mSSIM"),

@@ -46,6 +46,7 @@ from pastel_core.fit.views import TrainingViews, save_log, train_psnr
 from pastel_core.gaussians.checkpoint import load_checkpoint, save_checkpoint
 from pastel_core.gaussians.init import gaussians_from_points
 from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet, resolve_device
+from pastel_core.refine.guard import Guard
 from pastel_core.stages import Progress
 
 
@@ -65,6 +66,10 @@ class RefineConfig(BaseModel):
     seed_stride: int = Field(2, ge=1, description="Pixel grid of the seeds.")
     max_seed_gaussians: int = Field(20000, ge=0, description="At most this many seeded Gaussians.")
     seed_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of the seeds.")
+    guard: bool = Field(True, description="Covisible guard: trajectory views do not change the Gaussians an "
+                                           "input frame paints (guard.py).")
+    guard_min_weight: float = Field(1.0, gt=0, description="Pixels' worth of blending weight in one input frame "
+                                                           "that make a Gaussian seen.")
 
 
 def refine_masks(model: GaussianScene, cams: np.ndarray, Ks: np.ndarray, times: tuple[int, ...], warped: np.ndarray,
@@ -173,6 +178,15 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
             return num_train + int(torch.randint(len(prior_views), (1,), generator=gen))
         return int(torch.randint(num_train, (1,), generator=gen))
 
+    guard = None
+    if cfg.guard and prior_views:
+        guard = Guard.of(model, [train(i) for i in range(num_train)], train.split.width, train.split.height,
+                         cfg.guard_min_weight, fit_cfg.backend)
+
+    def gradient_filter(i: int, scene: GaussianScene) -> None:
+        if guard is not None and i >= num_train:
+            guard.drop_gradients(scene)
+
     def views(i: int) -> View:
         if i < num_train:
             return train(i)
@@ -189,7 +203,7 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
     loop = LoopOptions(steps=cfg.steps, width=train.split.width, height=train.split.height,
                        extent=scene_extent(model, train.cams))
     optimise(model, views, fit_cfg.model_copy(update=lrs), loop, num_views=num_train + len(prior_views), log=log,
-             progress=progress, sampler=sampler)
+             progress=progress, sampler=sampler, gradient_filter=gradient_filter)
     seconds = time.perf_counter() - start
     losses, figure = save_log(log, store, "refine")
     fit_stats = FitStats(
@@ -200,6 +214,7 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
     refine_stats = RefineStats(strategic=cfg.strategic, num_prior_views=len(prior_views), num_seeded=num_seeds,
                                invisible_fraction=invisible_px / max(total_px, 1),
                                unreliable_fraction=unreliable_px / max(total_px, 1),
-                               supervised_fraction=union_px / max(total_px, 1))
+                               supervised_fraction=union_px / max(total_px, 1),
+                               guarded_fraction=None if guard is None else guard.seen_fraction)
     return GaussianSceneArtifact(checkpoint=save_checkpoint(model, store, "4D Gaussian scene (refined)"), losses=losses,
                                  figures={"loss_curve": figure}, stats=fit_stats, refine=refine_stats)

@@ -20,7 +20,7 @@ def test_every_variant_is_valid_and_has_its_paper_row():
     for v in VARIANTS:
         with_overrides(ReconstructParams(), v.overrides)
         assert bool(paper_row(v)) == (v.group not in OWN_GROUPS), (v.group, v.name)
-    assert GROUPS == ("components", "M", "L", "epsilon", "depth noise", "pose noise", "readings")
+    assert GROUPS == ("components", "M", "L", "epsilon", "depth noise", "pose noise", "readings", "4d", "steps")
     # one default row per table, and it changes nothing
     for group in GROUPS:
         defaults = [v for v in VARIANTS if v.group == group and v.default]

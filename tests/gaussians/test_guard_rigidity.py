@@ -1,0 +1,132 @@
+"""The refinement's covisible guard (a Gaussian's weight in a frame, and the
+gradients it drops), the local-rigidity term, and the scene diagnoses."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pastel_core.fit.loop import View
+from pastel_core.gaussians.diagnose import gaussian_stats
+from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet
+from pastel_core.gaussians.motion import MotionBases, isometry_loss, nearest_neighbours
+from pastel_core.gaussians.rasterize import rasterize
+from pastel_core.geometry.camera import intrinsics_matrix
+from pastel_core.geometry.se3 import axis_angle_to_rotmat, look_at
+from pastel_core.refine.guard import Guard, input_weights
+
+CAM = look_at(torch.zeros(1, 3), torch.tensor([[0.0, 0.0, 3.0]]), torch.tensor([[0.0, -1.0, 0.0]]))[0]
+K = intrinsics_matrix(30.0, 30.0, 15.5, 11.5).float()
+
+
+def _logit(p):
+    return math.log(p / (1 - p))
+
+
+def _set(means, opacity, scale=0.08):
+    n = len(means)
+    quats = torch.zeros(n, 4)
+    quats[:, 0] = 1
+    return GaussianSet(means, quats, torch.full((n, 3), math.log(scale)), torch.full((n,), _logit(opacity)),
+                       torch.zeros(n, 3))
+
+
+def _scene(static_means, static_opacity, dynamic_means=None):
+    dynamic_means = torch.zeros(0, 3) if dynamic_means is None else dynamic_means
+    return GaussianScene(_set(static_means, static_opacity), _set(dynamic_means, 0.5),
+                         torch.zeros(len(dynamic_means), 2), MotionBases(2, 3, 0))
+
+
+def _view(t=0):
+    return View(t=t, cam_from_world=CAM, K=K, rgb=torch.zeros(24, 32, 3))
+
+
+@pytest.mark.parametrize("backend", ["torch", "fused"])
+def test_the_weights_sum_to_the_rendered_alpha(backend):
+    gen = torch.Generator().manual_seed(0)
+    means = torch.cat([torch.rand(60, 2, generator=gen) * 1.6 - 0.8, 2.5 + torch.rand(60, 1, generator=gen)], 1)
+    scene = _scene(means, 0.6)
+    weights = input_weights(scene, [_view()], 32, 24, backend)
+    g = scene.at_time(0)
+    with torch.no_grad():
+        alpha = rasterize(g.means, g.quats, g.scales, g.opacities, g.colors, CAM[None], K[None], 32, 24,
+                          backend=backend).alpha
+    # sum over Gaussians of sum over pixels of T alpha = sum over pixels of the composited alpha
+    torch.testing.assert_close(weights.sum(), alpha.sum(), rtol=1e-4, atol=1e-3)
+    assert (weights >= 0).all()
+
+
+def test_a_gaussian_behind_an_opaque_one_is_not_seen():
+    front = torch.tensor([[0.0, 0.0, 2.0]])
+    behind = torch.tensor([[0.0, 0.0, 4.0]])
+    beside = torch.tensor([[2.5, 0.0, 3.0]])  # outside the view
+    scene = _scene(torch.cat([front, behind, beside]), 0.99)
+    with torch.no_grad():
+        scene.static.log_scales[0] = math.log(0.6)  # the front one covers the one behind it
+    weights = input_weights(scene, [_view()], 32, 24)
+    assert weights[0] > 20 and weights[1] < 0.5 and weights[2] == 0
+    guard = Guard.of(scene, [_view()], 32, 24, min_weight=1.0)
+    assert guard.seen_static.tolist() == [True, False, False]
+    assert guard.seen_fraction == pytest.approx(1 / 3)
+
+
+def test_the_guard_drops_the_seen_gaussians_gradients_only():
+    gen = torch.Generator().manual_seed(1)
+    scene = _scene(torch.randn(5, 3, generator=gen), 0.5, torch.randn(4, 3, generator=gen))
+    for p in scene.parameters():
+        p.grad = torch.ones_like(p)
+    guard = Guard(torch.tensor([True, False, True, False, False]), torch.tensor([False, True, False, False]))
+    guard.drop_gradients(scene)
+    for name in PARAM_NAMES:
+        static = getattr(scene.static, name).grad.reshape(5, -1).abs().sum(1)
+        assert (static == 0).tolist() == [True, False, True, False, False]
+        dynamic = getattr(scene.dynamic, name).grad.reshape(4, -1).abs().sum(1)
+        assert (dynamic == 0).tolist() == [False, True, False, False]
+    assert scene.motion_logits.grad[1].abs().sum() == 0 and scene.motion_logits.grad[0].abs().sum() > 0
+    # the bases move every dynamic Gaussian, seen ones too: a trajectory view may not change them
+    assert scene.bases.rot6d.grad.abs().sum() == 0 and scene.bases.transl.grad.abs().sum() == 0
+
+
+def test_neighbours_are_the_nearest_other_points():
+    gen = torch.Generator().manual_seed(2)
+    points = torch.randn(300, 3, generator=gen, dtype=torch.float64)
+    found = nearest_neighbours(points, 5, chunk=64)
+    d = torch.cdist(points, points)
+    d.fill_diagonal_(float("inf"))
+    expected = d.argsort(1)[:, :5]
+    assert torch.equal(found.sort(1).values, expected.sort(1).values)
+    assert nearest_neighbours(points[:1], 5).shape == (1, 0)
+    assert nearest_neighbours(points[:3], 5).shape == (3, 2)
+
+
+def test_the_isometry_term_is_zero_under_rigid_motion_only():
+    gen = torch.Generator().manual_seed(3)
+    canonical = torch.randn(200, 3, generator=gen, dtype=torch.float64)
+    neighbours = nearest_neighbours(canonical, 6)
+    rot = axis_angle_to_rotmat(torch.tensor([0.3, -1.1, 0.7], dtype=torch.float64))
+    rigid = canonical @ rot.T + torch.tensor([1.0, -2.0, 0.5], dtype=torch.float64)
+    assert float(isometry_loss(canonical, rigid, neighbours)) < 1e-12
+    # a uniform stretch by 10% changes every distance by 10%: the term is 0.1 whatever the scene's scale
+    for scale in (1.0, 100.0):
+        assert float(isometry_loss(canonical * scale, canonical * scale * 1.1, neighbours)) == pytest.approx(0.1)
+    moved = rigid.clone().requires_grad_(True)
+    isometry_loss(canonical, moved + 0.05 * torch.randn(200, 3, generator=gen, dtype=torch.float64),
+                  neighbours).backward()
+    assert moved.grad.abs().sum() > 0
+
+
+def test_gaussian_stats_of_known_shapes():
+    means = torch.zeros(10, 3)
+    scene = _scene(means, 0.5)
+    with torch.no_grad():
+        scene.static.log_scales.copy_(torch.log(torch.tensor([[0.1, 0.01, 0.01]] * 4 + [[0.01, 0.01, 0.01]] * 6)))
+        scene.static.opacity_logits.copy_(torch.tensor([_logit(0.05)] * 2 + [_logit(0.5)] * 8))
+    stats = gaussian_stats(scene, extent=2.0, large_fraction=0.01, faint_opacity=0.1)["static"]
+    assert stats["count"] == 10
+    assert stats["faint_fraction"] == pytest.approx(0.2)
+    # largest axis 0.1 / 2 = 0.05 > 0.01 for the first four, of which the first two are faint
+    assert stats["large_faint_fraction"] == pytest.approx(0.2)
+    assert stats["largest_axis_of_extent"]["p50"] == pytest.approx(0.005)
+    assert stats["anisotropy"]["p99"] == pytest.approx(10.0, rel=1e-5)
+    assert np.isclose(stats["opacity"]["p50"], 0.5)

@@ -78,8 +78,8 @@ def render_errors(scene: GaussianScene, split: SplitArtifact, train: SplitArtifa
     device = scene.static.means.device
     with torch.no_grad():
         for i in range(0, split.num_frames, every):
-            out = scene.render(train.frame_position(split.time_ids[i]), torch.from_numpy(cams[i][None]).float().to(device),
-                               torch.from_numpy(Ks[i][None]).float().to(device), split.width, split.height,
+            cam, K = (torch.from_numpy(a[i][None]).float().to(device) for a in (cams, Ks))
+            out = scene.render(train.frame_position(split.time_ids[i]), cam, K, split.width, split.height,
                                backend=backend)
             pred = np.asarray(out.rgb[0].clamp(0, 1).cpu().numpy() * 255, np.uint8).astype(np.float64) / 255
             err = ((pred - np.asarray(rgb[i], np.float64) / 255) ** 2).mean(-1)

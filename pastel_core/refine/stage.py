@@ -68,8 +68,8 @@ class RefineConfig(BaseModel):
     seed_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of the seeds.")
     guard: bool = Field(True, description="Covisible guard: trajectory views do not change the Gaussians an "
                                            "input frame paints (guard.py).")
-    guard_min_weight: float = Field(1.0, gt=0, description="Pixels' worth of blending weight in one input frame "
-                                                           "that make a Gaussian seen.")
+    guard_min_weight: float = Field(0.01, gt=0, description="Pixels' worth of blending weight in one input frame "
+                                                            "that make a Gaussian seen.")
 
 
 def refine_masks(model: GaussianScene, cams: np.ndarray, Ks: np.ndarray, times: tuple[int, ...], warped: np.ndarray,

@@ -130,3 +130,41 @@ def test_gaussian_stats_of_known_shapes():
     assert stats["largest_axis_of_extent"]["p50"] == pytest.approx(0.005)
     assert stats["anisotropy"]["p99"] == pytest.approx(10.0, rel=1e-5)
     assert np.isclose(stats["opacity"]["p50"], 0.5)
+
+
+@pytest.mark.parametrize("guard", [True, False])
+def test_trajectory_views_leave_the_seen_gaussians_untouched(tiny_expanded, guard):
+    """Refined on trajectory views only (every step one, no seeds), a guarded scene keeps every Gaussian an input
+    frame paints bit for bit and moves only the hidden ones; unguarded, the prior changes seen ones too."""
+    from pastel_core.fit.config import FitConfig
+    from pastel_core.fit.stage import fit_stage
+    from pastel_core.gaussians.checkpoint import load_checkpoint
+    from pastel_core.prior.stage import PriorConfig, prior_stage
+    from pastel_core.refine.stage import RefineConfig, refine_stage
+
+    t = tiny_expanded
+    fit_cfg = FitConfig(steps=60, densify_from=20, densify_every=20, densify_until=50)
+    fitted = fit_stage(t.scene, t.expanded.static_cloud, fit_cfg, t.store)
+    filled = prior_stage(t.scene, t.panorama, t.plan, t.expanded, PriorConfig(), t.store)
+    cfg = RefineConfig(steps=20, prior_every=1, guard=guard, max_seed_gaussians=0)
+    refined = refine_stage(t.scene, fitted, t.plan, t.expanded, filled, cfg, fit_cfg, t.store)
+    before = load_checkpoint(fitted.checkpoint, t.store)
+    after = load_checkpoint(refined.checkpoint, t.store)
+    n = len(before.static)
+    assert refined.refine.num_seeded == 0 and len(after.static) == n
+    from pastel_core.fit.views import TrainingViews
+
+    train = TrainingViews(t.scene, t.store)
+    seen = Guard.of(before, [train(i) for i in range(len(train))], train.split.width, train.split.height,
+                    cfg.guard_min_weight)
+    assert 0.5 < float(seen.seen_static.float().mean()) < 1.0
+    changed_static = (after.static.means != before.static.means).any(1)
+    changed_dynamic = (after.dynamic.means != before.dynamic.means).any(1)
+    if guard:
+        assert refined.refine.guarded_fraction is not None
+        assert not changed_static[seen.seen_static].any() and not changed_dynamic[seen.seen_dynamic].any()
+        assert changed_static[~seen.seen_static].any()
+        assert torch.equal(after.bases.transl, before.bases.transl)
+    else:
+        assert refined.refine.guarded_fraction is None
+        assert changed_static[seen.seen_static].any()

@@ -7,14 +7,20 @@ import numpy as np
 import pytest
 import torch
 
+from pastel_core.fit.config import FitConfig
 from pastel_core.fit.loop import View
+from pastel_core.fit.stage import fit_stage
+from pastel_core.fit.views import TrainingViews
+from pastel_core.gaussians.checkpoint import load_checkpoint
 from pastel_core.gaussians.diagnose import gaussian_stats
 from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet
 from pastel_core.gaussians.motion import MotionBases, isometry_loss, nearest_neighbours
 from pastel_core.gaussians.rasterize import rasterize
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import axis_angle_to_rotmat, look_at
+from pastel_core.prior.stage import PriorConfig, prior_stage
 from pastel_core.refine.guard import Guard, input_weights
+from pastel_core.refine.stage import RefineConfig, refine_stage
 
 CAM = look_at(torch.zeros(1, 3), torch.tensor([[0.0, 0.0, 3.0]]), torch.tensor([[0.0, -1.0, 0.0]]))[0]
 K = intrinsics_matrix(30.0, 30.0, 15.5, 11.5).float()
@@ -132,28 +138,29 @@ def test_gaussian_stats_of_known_shapes():
     assert np.isclose(stats["opacity"]["p50"], 0.5)
 
 
+FIT = FitConfig(steps=60, densify_from=20, densify_every=20, densify_until=50)
+
+
+@pytest.fixture(scope="module")
+def fitted_and_filled(tiny_expanded):
+    t = tiny_expanded
+    return (fit_stage(t.scene, t.expanded.static_cloud, FIT, t.store),
+            prior_stage(t.scene, t.panorama, t.plan, t.expanded, PriorConfig(), t.store))
+
+
 @pytest.mark.parametrize("guard", [True, False])
-def test_trajectory_views_leave_the_seen_gaussians_untouched(tiny_expanded, guard):
+def test_trajectory_views_leave_the_seen_gaussians_untouched(tiny_expanded, fitted_and_filled, guard):
     """Refined on trajectory views only (every step one, no seeds), a guarded scene keeps every Gaussian an input
     frame paints bit for bit and moves only the hidden ones; unguarded, the prior changes seen ones too."""
-    from pastel_core.fit.config import FitConfig
-    from pastel_core.fit.stage import fit_stage
-    from pastel_core.gaussians.checkpoint import load_checkpoint
-    from pastel_core.prior.stage import PriorConfig, prior_stage
-    from pastel_core.refine.stage import RefineConfig, refine_stage
-
     t = tiny_expanded
-    fit_cfg = FitConfig(steps=60, densify_from=20, densify_every=20, densify_until=50)
-    fitted = fit_stage(t.scene, t.expanded.static_cloud, fit_cfg, t.store)
-    filled = prior_stage(t.scene, t.panorama, t.plan, t.expanded, PriorConfig(), t.store)
+    fitted, filled = fitted_and_filled
+    fit_cfg = FIT
     cfg = RefineConfig(steps=20, prior_every=1, guard=guard, max_seed_gaussians=0)
     refined = refine_stage(t.scene, fitted, t.plan, t.expanded, filled, cfg, fit_cfg, t.store)
     before = load_checkpoint(fitted.checkpoint, t.store)
     after = load_checkpoint(refined.checkpoint, t.store)
     n = len(before.static)
     assert refined.refine.num_seeded == 0 and len(after.static) == n
-    from pastel_core.fit.views import TrainingViews
-
     train = TrainingViews(t.scene, t.store)
     seen = Guard.of(before, [train(i) for i in range(len(train))], train.split.width, train.split.height,
                     cfg.guard_min_weight)

@@ -29,6 +29,7 @@ class RefineStats(BaseModel):
     strategic: bool = Field(description="True: the prior supervises only M_refine; False: every pixel (ablation).")
     num_prior_views: int = Field(ge=0, description="Trajectory views supervised by the refined prior videos.")
     num_seeded: int = Field(ge=0, description="Static Gaussians seeded at invisible pixels from the prior videos.")
+    num_culled_seeds: int = Field(0, ge=0, description="Seeds dropped because an input frame sees where they are.")
     invisible_fraction: float = Field(ge=0, le=1, description="Pixels the warp left empty, over all prior views.")
     unreliable_fraction: float = Field(ge=0, le=1, description="Pixels with SSIM(render, warp) below epsilon.")
     supervised_fraction: float = Field(ge=0, le=1, description="Pixels the prior supervises (M_refine).")

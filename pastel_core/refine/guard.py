@@ -41,6 +41,27 @@ def input_weights(model: GaussianScene, views: list[View], width: int, height: i
     return best
 
 
+def seen_points(points: Tensor, model: GaussianScene, views: list[View], width: int, height: int,
+                rel_tol: float = 0.02, backend: str = "auto") -> Tensor:
+    """bool [N]: the world points some view sees, i.e. that project into its image in front of, or within
+    ``rel_tol`` behind, the depth ``model`` renders there, or where it renders nothing (alpha < 0.5)."""
+    seen = torch.zeros(len(points), dtype=torch.bool, device=points.device)
+    with torch.no_grad():
+        for view in views:
+            out = model.render(view.t, view.cam_from_world[None], view.K[None], width, height, backend=backend)
+            depth, alpha = out.depth[0], out.alpha[0]
+            in_cam = points @ view.cam_from_world[:3, :3].T + view.cam_from_world[:3, 3]
+            z = in_cam[:, 2]
+            uv = in_cam @ view.K.T
+            u = torch.round(uv[:, 0] / z.clamp_min(1e-9)).long()
+            v = torch.round(uv[:, 1] / z.clamp_min(1e-9)).long()
+            inside = (z > 0) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+            u, v = u.clamp(0, width - 1), v.clamp(0, height - 1)
+            visible = (alpha[v, u] < 0.5) | (z <= depth[v, u] * (1 + rel_tol))
+            seen |= inside & visible
+    return seen
+
+
 @dataclass(frozen=True)
 class Guard:
     """Which Gaussians a trajectory view may not change."""
@@ -51,9 +72,14 @@ class Guard:
     @staticmethod
     def of(model: GaussianScene, views: list[View], width: int, height: int, min_weight: float,
            backend: str = "auto") -> "Guard":
-        seen = input_weights(model, views, width, height, backend) >= min_weight
-        n = len(model.static)
-        return Guard(seen[:n], seen[n:])
+        return Guard.from_weights(input_weights(model, views, width, height, backend), len(model.static),
+                                  min_weight)
+
+    @staticmethod
+    def from_weights(weights: Tensor, num_static: int, min_weight: float) -> "Guard":
+        """From ``input_weights`` (static first)."""
+        seen = weights >= min_weight
+        return Guard(seen[:num_static], seen[num_static:])
 
     @property
     def seen_fraction(self) -> float:

@@ -46,7 +46,7 @@ from pastel_core.fit.views import TrainingViews, save_log, train_psnr
 from pastel_core.gaussians.checkpoint import load_checkpoint, save_checkpoint
 from pastel_core.gaussians.init import gaussians_from_points
 from pastel_core.gaussians.model import PARAM_NAMES, GaussianScene, GaussianSet, resolve_device
-from pastel_core.refine.guard import Guard
+from pastel_core.refine.guard import Guard, input_weights, seen_points
 from pastel_core.stages import Progress
 
 
@@ -66,6 +66,9 @@ class RefineConfig(BaseModel):
     seed_stride: int = Field(2, ge=1, description="Pixel grid of the seeds.")
     max_seed_gaussians: int = Field(20000, ge=0, description="At most this many seeded Gaussians.")
     seed_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of the seeds.")
+    cull_seen_seeds: bool = Field(True, description="Drop the seeds an input frame sees (in its image, not "
+                                                    "behind the fitted scene's depth there), then those that still "
+                                                    "paint one (guard.py): seeds stand for what no input frame saw.")
     guard: bool = Field(True, description="Covisible guard: trajectory views do not change the Gaussians an "
                                            "input frame paints (guard.py).")
     guard_min_weight: float = Field(0.01, gt=0, description="Pixels' worth of blending weight in one input frame "
@@ -165,11 +168,16 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
     num_train = len(train)
     gen = torch.Generator().manual_seed(cfg.seed)
     seeded = SplatPoints.concat(seeds) if seeds else None
-    num_seeds = 0
+    num_seeds = num_culled = 0
     if seeded is not None and len(seeded.points_in_world) and cfg.max_seed_gaussians:
         if len(seeded.points_in_world) > cfg.max_seed_gaussians:
             keep = torch.randperm(len(seeded.points_in_world), generator=gen)[:cfg.max_seed_gaussians].sort().values
             seeded = SplatPoints(seeded.points_in_world[keep], seeded.rgb[keep], seeded.spacing_m[keep])
+        if cfg.cull_seen_seeds:
+            seen = seen_points(seeded.points_in_world.to(device), model, [train(i) for i in range(num_train)],
+                               train.split.width, train.split.height, backend=fit_cfg.backend).cpu()
+            num_culled = int(seen.sum())
+            seeded = SplatPoints(seeded.points_in_world[~seen], seeded.rgb[~seen], seeded.spacing_m[~seen])
         num_seeds = len(seeded.points_in_world)
         add_static(model, gaussians_from_points(seeded, cfg.seed_opacity))
 
@@ -179,9 +187,19 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
         return int(torch.randint(num_train, (1,), generator=gen))
 
     guard = None
-    if cfg.guard and prior_views:
-        guard = Guard.of(model, [train(i) for i in range(num_train)], train.split.width, train.split.height,
-                         cfg.guard_min_weight, fit_cfg.backend)
+    if (cfg.guard or cfg.cull_seen_seeds) and prior_views:
+        weights = input_weights(model, [train(i) for i in range(num_train)], train.split.width, train.split.height,
+                                fit_cfg.backend)
+        if cfg.cull_seen_seeds and num_seeds:  # seeds that show through what the input frames saw
+            keep = torch.ones(len(weights), dtype=torch.bool, device=weights.device)
+            first = len(model.static) - num_seeds
+            keep[first:len(model.static)] = weights[first:len(model.static)] < cfg.guard_min_weight
+            model.static = GaussianSet(*(getattr(model.static, n).detach()[keep[:len(model.static)]]
+                                         for n in PARAM_NAMES))
+            dropped = int((~keep).sum())
+            weights, num_seeds, num_culled = weights[keep], num_seeds - dropped, num_culled + dropped
+        if cfg.guard:
+            guard = Guard.from_weights(weights, len(model.static), cfg.guard_min_weight)
 
     def gradient_filter(i: int, scene: GaussianScene) -> None:
         if guard is not None and i >= num_train:
@@ -212,6 +230,7 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
         canonical_t=model.bases.canonical_t, initial_train_psnr=initial, final_train_psnr=train_psnr(model, train),
         final_losses={k: float(np.mean(v[-20:])) for k, v in log.losses.items()}, densify_events=())
     refine_stats = RefineStats(strategic=cfg.strategic, num_prior_views=len(prior_views), num_seeded=num_seeds,
+                               num_culled_seeds=num_culled,
                                invisible_fraction=invisible_px / max(total_px, 1),
                                unreliable_fraction=unreliable_px / max(total_px, 1),
                                supervised_fraction=union_px / max(total_px, 1),

@@ -175,3 +175,25 @@ def test_trajectory_views_leave_the_seen_gaussians_untouched(tiny_expanded, fitt
     else:
         assert refined.refine.guarded_fraction is None
         assert changed_static[seen.seen_static].any()
+
+
+def test_seeds_an_input_frame_paints_are_culled(tiny_expanded, fitted_and_filled):
+    """Seeds stand for what no input frame saw: those an input frame paints are dropped before the refinement."""
+    t = tiny_expanded
+    fitted, filled = fitted_and_filled
+    runs = {cull: refine_stage(t.scene, fitted, t.plan, t.expanded, filled, RefineConfig(steps=0, cull_seen_seeds=cull),
+                               FIT, t.store) for cull in (True, False)}
+    kept, every = runs[True].refine, runs[False].refine
+    assert every.num_culled_seeds == 0 and kept.num_culled_seeds > 0
+    assert kept.num_seeded + kept.num_culled_seeds == every.num_seeded
+    train = TrainingViews(t.scene, t.store)
+    views = [train(i) for i in range(len(train))]
+    n = len(load_checkpoint(fitted.checkpoint, t.store).static)
+
+    def painted_by_seeds(refined):
+        model = load_checkpoint(refined.checkpoint, t.store)
+        return float(input_weights(model, views, train.split.width, train.split.height)[n:len(model.static)].sum())
+
+    # the seeds left paint (almost) nothing of the input frames: they hide behind what those saw
+    print(painted_by_seeds(runs[True]), painted_by_seeds(runs[False]))
+    assert painted_by_seeds(runs[True]) < 0.1 * painted_by_seeds(runs[False])

@@ -12,6 +12,10 @@ A Gaussian is *seen* when its weight in some input frame reaches
 (and of the motion bases, which move every dynamic Gaussian) are dropped, so
 the prior only shapes what no input frame paints: the seeds, and Gaussians
 hidden in every input frame. The input frames keep training everything.
+
+``seen_points`` is the geometric test the refinement culls its seeds with:
+a point some input frame sees lies in that frame's image, in front of (or
+on) the depth the fitted scene renders there.
 """
 
 from dataclasses import dataclass

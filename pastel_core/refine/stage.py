@@ -21,7 +21,16 @@ before training, static Gaussians are added at the invisible pixels of every
 ``seed_every``-th trajectory step (on a ``seed_stride`` grid), coloured by the
 prior's filled video and placed at the far depth of the hole's border (a
 disocclusion's hidden surface lies behind the occluder); at most
-``max_seed_gaussians``, a fixed-seed subset.
+``max_seed_gaussians``, a fixed-seed subset. Seeds stand for what no input
+frame saw, so those an input frame sees are culled (``cull_seen_seeds``):
+first those that project into its image in front of the fitted scene's
+depth there, then those that still paint it through a thin surface
+(``guard.py``). Uncut, the seeds lowered the demo's covisible val PSNR by
+3.9 dB before any step, and training left 0.3 dB of it.
+
+The covisible guard (``guard.py``): on a trajectory view, the gradients of
+the Gaussians an input frame paints are dropped, so the prior only shapes
+the seeds and what every input frame hides.
 """
 
 import time

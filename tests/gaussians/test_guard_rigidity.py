@@ -1,5 +1,6 @@
 """The refinement's covisible guard (a Gaussian's weight in a frame, and the
-gradients it drops), the local-rigidity term, and the scene diagnoses."""
+gradients it drops), its culling of the seeds an input frame sees, the
+local-rigidity term, and the scene diagnoses."""
 
 import math
 
@@ -19,7 +20,7 @@ from pastel_core.gaussians.rasterize import rasterize
 from pastel_core.geometry.camera import intrinsics_matrix
 from pastel_core.geometry.se3 import axis_angle_to_rotmat, look_at
 from pastel_core.prior.stage import PriorConfig, prior_stage
-from pastel_core.refine.guard import Guard, input_weights
+from pastel_core.refine.guard import Guard, input_weights, seen_points
 from pastel_core.refine.stage import RefineConfig, refine_stage
 
 CAM = look_at(torch.zeros(1, 3), torch.tensor([[0.0, 0.0, 3.0]]), torch.tensor([[0.0, -1.0, 0.0]]))[0]
@@ -75,6 +76,20 @@ def test_a_gaussian_behind_an_opaque_one_is_not_seen():
     guard = Guard.of(scene, [_view()], 32, 24, min_weight=1.0)
     assert guard.seen_static.tolist() == [True, False, False]
     assert guard.seen_fraction == pytest.approx(1 / 3)
+
+
+def test_points_in_front_of_the_rendered_depth_or_on_empty_pixels_are_seen():
+    ys, xs = torch.meshgrid(torch.linspace(-0.6, 0.6, 25), torch.linspace(-0.6, 0.6, 25), indexing="ij")
+    wall = torch.stack([xs.flatten(), ys.flatten(), torch.full((625,), 3.0)], -1)  # covers the middle of the view
+    scene = _scene(wall, 0.99)
+    points = torch.tensor([[0.0, 0.0, 2.0],  # in front of the wall
+                           [0.0, 0.0, 3.03],  # on it, within 2%
+                           [0.0, 0.0, 4.0],  # behind it
+                           [1.5, 0.0, 3.0],  # beside it, in the image, where nothing renders
+                           [0.0, 0.0, -1.0],  # behind the camera
+                           [9.0, 0.0, 3.0]])  # outside the image
+    seen = seen_points(points, scene, [_view()], 32, 24)
+    assert seen.tolist() == [True, True, False, True, False, False]
 
 
 def test_the_guard_drops_the_seen_gaussians_gradients_only():

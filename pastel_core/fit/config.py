@@ -27,7 +27,7 @@ class FitConfig(BaseModel):
     depth_weight: float = Field(2.0, ge=0, description="Weight of the depth term.")
     mask_weight: float = Field(0.5, ge=0, description="Weight of the dynamic-mask term.")
     motion_weight: float = Field(0.1, ge=0, description="Weight of the motion-basis acceleration term.")
-    rigidity_weight: float = Field(0.1, ge=0, description="Weight of the local-rigidity (isometry) term between "
+    rigidity_weight: float = Field(0.0, ge=0, description="Weight of the local-rigidity (isometry) term between "
                                                           "neighbouring dynamic Gaussians.")
     rigidity_neighbours: int = Field(8, ge=1, description="Neighbours per dynamic Gaussian in the rigidity term.")
     densify_every: int = Field(100, ge=1, description="Steps between densifications.")

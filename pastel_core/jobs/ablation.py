@@ -49,11 +49,11 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("readings", "Omega_R by distance", {"panorama.omega": "distance"}),
     # The 4D scene's losses and the refinement's guard, each change alone, and all of them undone.
     Variant("4d", "pastel's defaults", {}, True),
-    Variant("4d", "previous defaults", {"fit.depth_weight": 0.5, "fit.rigidity_weight": 0.0, "refine.guard": False,
+    Variant("4d", "previous defaults", {"fit.depth_weight": 0.5, "refine.guard": False,
                                         "refine.cull_seen_seeds": False}),
     Variant("4d", "w/o covisible guard", {"refine.guard": False}),
     Variant("4d", "w/o seed culling", {"refine.cull_seen_seeds": False}),
-    Variant("4d", "w/o rigidity", {"fit.rigidity_weight": 0.0}),
+    Variant("4d", "with rigidity 0.1", {"fit.rigidity_weight": 0.1}),
     # The fit's length (densification over its first three quarters, as the default's 450 of 600).
     *[Variant("steps", f"{n} steps", {} if n == 600 else {"fit.steps": n, "fit.densify_until": 3 * n // 4}, n == 600)
       for n in (300, 600, 1200, 2400)],

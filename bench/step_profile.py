@@ -108,10 +108,10 @@ class StepProfile:
         return run
 
     def _view_loss(self, original):
-        def run(scene, view, cfg, width, height):
+        def run(scene, view, cfg, width, height, *args, **kwargs):
             start = time.perf_counter()
             raster_before = self._raster_seconds()
-            result = original(scene, view, cfg, width, height)
+            result = original(scene, view, cfg, width, height, *args, **kwargs)
             if self._loop is not None:
                 self._loop.steps += 1
                 raster = self._raster_seconds() - raster_before

@@ -9,8 +9,7 @@
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--shape room, --layout video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
-    pastel bench {synth,panorama,coverage,readings,gaussians,warp,prior,raster,pipeline,scale,gpu,estimate,
-                  reliability}
+    pastel bench {synth,panorama,coverage,readings,gaussians,warp,prior,raster,pipeline,scale,gpu,estimate,reliability}
                                                  benchmarks (JSON)
 
 Parameters: ``--config FILE`` (JSON, TOML or YAML, nested like ReconstructParams), then ``--set key=value``

@@ -10,10 +10,10 @@ Per step, one training frame t (a fixed-seed permutation per epoch):
 * mask: MSE between the rendered alpha of the dynamic Gaussians (an extra
   colour channel that is 1 on dynamic Gaussians) and the dynamic mask;
 * motion: the second difference over time of the motion bases;
-* rigidity: the change of the distances between each dynamic Gaussian and
-  its nearest neighbours from the canonical frame to frame t
-  (``motion.isometry_loss``; the neighbours are found again after each
-  densification).
+* rigidity (off by default): the change of the distances between each
+  dynamic Gaussian and its nearest neighbours from the canonical frame to
+  frame t (``motion.isometry_loss``; the neighbours are found again after
+  each densification).
 
 Adam with per-parameter learning rates (position ones scaled by the scene
 extent, as 3DGS does); adaptive density control (``densify.py``) every

@@ -80,6 +80,9 @@ class RefineConfig(BaseModel):
                                                     "paint one (guard.py): seeds stand for what no input frame saw.")
     guard: bool = Field(True, description="Covisible guard: trajectory views do not change the Gaussians an "
                                            "input frame paints (guard.py).")
+    guard_frames: int = Field(64, ge=1, description="Input frames (evenly spaced) the seed culling and the guard "
+                                                    "read: each costs a render, and neighbouring frames of a video "
+                                                    "see nearly the same.")
     guard_min_weight: float = Field(0.01, gt=0, description="Pixels' worth of blending weight in one input frame "
                                                             "that make a Gaussian seen.")
 
@@ -175,6 +178,8 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
                   for i in range(len(cams)) if i % cfg.seed_every == 0 or i == len(cams) - 1]
         prior_views += [(t, cams[i], Ks[i], target[i], mask[i]) for i, t in enumerate(record.source_frames)]
     num_train = len(train)
+    # the input frames the seed culling and the guard read (evenly spaced, at most guard_frames)
+    inputs = [train(i) for i in sorted({round(x) for x in np.linspace(0, num_train - 1, cfg.guard_frames)})]
     gen = torch.Generator().manual_seed(cfg.seed)
     seeded = SplatPoints.concat(seeds) if seeds else None
     num_seeds = num_culled = 0
@@ -183,7 +188,7 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
             keep = torch.randperm(len(seeded.points_in_world), generator=gen)[:cfg.max_seed_gaussians].sort().values
             seeded = SplatPoints(seeded.points_in_world[keep], seeded.rgb[keep], seeded.spacing_m[keep])
         if cfg.cull_seen_seeds:
-            seen = seen_points(seeded.points_in_world.to(device), model, [train(i) for i in range(num_train)],
+            seen = seen_points(seeded.points_in_world.to(device), model, inputs,
                                train.split.width, train.split.height, backend=fit_cfg.backend).cpu()
             num_culled = int(seen.sum())
             seeded = SplatPoints(seeded.points_in_world[~seen], seeded.rgb[~seen], seeded.spacing_m[~seen])
@@ -197,7 +202,7 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
 
     guard = None
     if (cfg.guard or cfg.cull_seen_seeds) and prior_views:
-        weights = input_weights(model, [train(i) for i in range(num_train)], train.split.width, train.split.height,
+        weights = input_weights(model, inputs, train.split.width, train.split.height,
                                 fit_cfg.backend)
         if cfg.cull_seen_seeds and num_seeds:  # seeds that show through what the input frames saw
             keep = torch.ones(len(weights), dtype=torch.bool, device=weights.device)

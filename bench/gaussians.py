@@ -26,11 +26,15 @@ import json
 import statistics
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.gaussians import GaussianSceneArtifact
 from pastel_core.artifacts.jobs import AblationTable, SceneStatus
 from pastel_core.jobs.ablation import select_variants
+
+if TYPE_CHECKING:
+    from pastel_core.report.load import RunFolder
 
 #: (name, method, split, metric key) of the figures taken from the evaluate stage.
 SCORES = (("val_mpsnr", "pastel", "val", "mpsnr"), ("val_mpsnr_fit", "4DGS fit only (no prior)", "val", "mpsnr"),
@@ -41,10 +45,7 @@ HEADLINE = ("val_mpsnr", "val_mpsnr_fit", "refine_gain", "beyond_unseen", "beyon
             "fit_val_psnr", "fit_val_dynamic", "fit_val_static", "fit_gaussians", "fit_large_faint")
 
 
-def scores(run_dir: Path) -> dict[str, float]:
-    from pastel_core.report.load import load_run
-
-    run = load_run(run_dir)
+def scores(run: "RunFolder") -> dict[str, float]:
     evaluation = run.manifest("evaluate", EvaluationArtifact)
     out: dict[str, float] = {}
     for name, method, split, key in SCORES:
@@ -57,16 +58,14 @@ def scores(run_dir: Path) -> dict[str, float]:
     return out
 
 
-def diagnose_run(run_dir: Path, cache: Path) -> dict:
+def diagnose_run(run: "RunFolder", cache: Path) -> dict:
     """The fitted and the refined scene's diagnoses (cached under ``cache`` by checkpoint digest)."""
     import torch
 
     from pastel_core.fit.loop import scene_extent
     from pastel_core.gaussians.checkpoint import load_checkpoint
     from pastel_core.gaussians.diagnose import gaussian_stats, render_errors
-    from pastel_core.report.load import load_run
 
-    run = load_run(run_dir)
     scene, out = run.scene, {}
     for key, stage in (("fit", "fit"), ("refined", "refine")):
         artifact = run.manifest(stage, GaussianSceneArtifact)
@@ -152,6 +151,7 @@ def bench_gaussians(work: Path, *, ablate: Callable[..., AblationTable], preset:
     does so).
     """
     from pastel_core.fileio.store import StoreSpec
+    from pastel_core.report.load import load_run
     from pastel_core.synth.generate import generate_scene
 
     shapes = shapes if shapes is not None else ["room", "tabletop", "orbit"]
@@ -171,8 +171,9 @@ def bench_gaussians(work: Path, *, ablate: Callable[..., AblationTable], preset:
             rows[name], diagnoses[name] = {}, {}
             for row in table.rows:
                 if row.status is SceneStatus.COMPLETED:
-                    diagnosis = diagnose_run(Path(row.run_dir), work / "diagnoses")
-                    rows[name][row.variant] = headline(scores(Path(row.run_dir)), diagnosis)
+                    run = load_run(Path(row.run_dir))
+                    diagnosis = diagnose_run(run, work / "diagnoses")
+                    rows[name][row.variant] = headline(scores(run), diagnosis)
                     diagnoses[name][row.variant] = diagnosis
         summary = summarise(rows, default)
         out["groups"][group] = {"default": default, "scenes": rows, "diagnoses": diagnoses, "summary": summary,

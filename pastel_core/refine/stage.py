@@ -179,7 +179,8 @@ def refine_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, plan: Traj
         prior_views += [(t, cams[i], Ks[i], target[i], mask[i]) for i, t in enumerate(record.source_frames)]
     num_train = len(train)
     # the input frames the seed culling and the guard read (evenly spaced, at most guard_frames)
-    inputs = [train(i) for i in sorted({round(x) for x in np.linspace(0, num_train - 1, cfg.guard_frames)})]
+    inputs = [train(i) for i in sorted({round(x) for x in np.linspace(0, num_train - 1, cfg.guard_frames)})
+              ] if cfg.guard or cfg.cull_seen_seeds else []
     gen = torch.Generator().manual_seed(cfg.seed)
     seeded = SplatPoints.concat(seeds) if seeds else None
     num_seeds = num_culled = 0

@@ -1,24 +1,54 @@
-"""Videos for people: MP4 previews (OpenCV's MPEG-4 Part 2 encoder, lossy),
-lossless FFV1 in Matroska (exact frames, tested by a round trip) and animated
-WebP for web pages (browsers play no MPEG-4 Part 2 and OpenCV's wheels carry
-no H.264 encoder; an animated WebP plays in an ``<img>`` everywhere). The
-pipeline itself reads the store's arrays, never these."""
+"""Videos for people: H.264 MP4 (yuv420p, ``+faststart``: what a browser's
+``<video>`` plays, written by the static FFmpeg of the ``imageio-ffmpeg``
+wheel, since OpenCV's wheels carry no H.264 encoder), lossless FFV1 in
+Matroska (exact frames, tested by a round trip). The pipeline itself reads
+the store's arrays, never these.
 
-import io
+The MP4s are reproducible: x264 is deterministic for a given build and
+settings, and ``-fflags +bitexact`` with no metadata keeps the muxer from
+writing a creation time or an encoder version.
+"""
+
 import struct
+import subprocess
+import tempfile
 import zlib
 from pathlib import Path
 
 import cv2
 import numpy as np
-from PIL import Image
 
 from pastel_core.errors import ArtifactError
 
+#: x264's constant-rate factor: visually lossless on rendered frames, a few hundred kB a minute at 480p.
+H264_CRF = 18
+
 
 def write_mp4(path: Path, frames_rgb: np.ndarray, fps: float = 10.0) -> None:
-    """Write ``[L, H, W, 3]`` uint8 RGB frames; odd sizes are padded by one black pixel."""
-    _write(path, frames_rgb, fps, "mp4v")
+    """Write ``[L, H, W, 3]`` uint8 RGB frames as H.264 (libx264, yuv420p, ``+faststart``); odd sizes are padded
+    by one black pixel (4:2:0 chroma needs even ones)."""
+    frames = _even(path, frames_rgb)
+    from imageio_ffmpeg import get_ffmpeg_exe
+
+    _, height, width, _ = frames.shape
+    command = [get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+               "-s", f"{width}x{height}", "-r", f"{fps:g}", "-i", "-", "-c:v", "libx264", "-preset", "medium",
+               "-crf", str(H264_CRF), "-pix_fmt", "yuv420p", "-threads", "1", "-movflags", "+faststart",
+               "-map_metadata", "-1", "-fflags", "+bitexact", "-flags:v", "+bitexact", "-f", "mp4", str(path)]
+    done = subprocess.run(command, input=np.ascontiguousarray(frames).tobytes(), capture_output=True, check=False)
+    if done.returncode != 0:
+        raise ArtifactError(path, f"FFmpeg ({command[0]}) could not write H.264: "
+                                  f"{done.stderr.decode(errors='replace').strip()[-300:]}")
+
+
+def _even(path: Path, frames_rgb: np.ndarray) -> np.ndarray:
+    """The frames, padded by one black row or column where the height or width is odd."""
+    frames_rgb = np.asarray(frames_rgb)
+    if frames_rgb.ndim != 4 or frames_rgb.shape[-1] != 3 or frames_rgb.dtype != np.uint8 or not len(frames_rgb):
+        raise ArtifactError(path, f"expected uint8 frames [L, H, W, 3], L >= 1, got {frames_rgb.dtype} "
+                                  f"{frames_rgb.shape}")
+    _, height, width, _ = frames_rgb.shape
+    return np.pad(frames_rgb, ((0, 0), (0, height % 2), (0, width % 2), (0, 0)))
 
 
 def write_lossless_video(path: Path, frames_rgb: np.ndarray, fps: float = 10.0) -> None:
@@ -28,17 +58,11 @@ def write_lossless_video(path: Path, frames_rgb: np.ndarray, fps: float = 10.0) 
     _reproducible_mkv(path)
 
 
-def encode_animated_webp(frames_rgb: np.ndarray, fps: float = 10.0, quality: int = 80) -> bytes:
-    """``[L, H, W, 3]`` uint8 RGB frames as a looping animated WebP (lossy at ``quality``, Pillow's libwebp)."""
-    frames_rgb = np.asarray(frames_rgb)
-    if frames_rgb.ndim != 4 or frames_rgb.shape[-1] != 3 or frames_rgb.dtype != np.uint8 or not len(frames_rgb):
-        raise ArtifactError("<memory>", f"expected uint8 frames [L, H, W, 3], L >= 1, got {frames_rgb.dtype} "
-                                        f"{frames_rgb.shape}")
-    images = [Image.fromarray(np.ascontiguousarray(f)) for f in frames_rgb]
-    buf = io.BytesIO()
-    images[0].save(buf, format="WEBP", save_all=True, append_images=images[1:], duration=round(1000 / fps),
-                   loop=0, quality=quality, method=4)
-    return buf.getvalue()
+def encode_mp4(frames_rgb: np.ndarray, fps: float = 10.0) -> bytes:
+    """The bytes of ``write_mp4``'s file (``+faststart`` rewrites the file, so FFmpeg needs a real one)."""
+    with tempfile.TemporaryDirectory(prefix="pastel-mp4-") as tmp:
+        write_mp4(Path(tmp) / "video.mp4", frames_rgb, fps)
+        return (Path(tmp) / "video.mp4").read_bytes()
 
 
 # Matroska (EBML) element IDs: the masters walked, the random UIDs FFmpeg writes, CRC-32.
@@ -115,19 +139,14 @@ def read_video(path: Path, height: int | None = None, width: int | None = None) 
 
 
 def _write(path: Path, frames_rgb: np.ndarray, fps: float, fourcc: str) -> None:
-    """Write frames, padded to even sizes (MPEG-4 needs them; FFV1 drops an odd last row or column)."""
-    frames_rgb = np.asarray(frames_rgb)
-    if frames_rgb.ndim != 4 or frames_rgb.shape[-1] != 3 or frames_rgb.dtype != np.uint8:
-        raise ArtifactError(path, f"expected uint8 frames [L, H, W, 3], got {frames_rgb.dtype} {frames_rgb.shape}")
-    _, height, width, _ = frames_rgb.shape
-    out_w, out_h = width + width % 2, height + height % 2
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (out_w, out_h))
+    """Write frames through OpenCV's FFmpeg, padded to even sizes (FFV1 drops an odd last row or column)."""
+    frames = _even(path, frames_rgb)
+    _, height, width, _ = frames.shape
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (width, height))
     if not writer.isOpened():
         raise ArtifactError(path, f"OpenCV cannot open a {fourcc} writer here")
     try:
-        canvas = np.zeros((out_h, out_w, 3), np.uint8)
-        for frame in frames_rgb:
-            canvas[:height, :width] = frame[..., ::-1]
-            writer.write(canvas)
+        for frame in frames:
+            writer.write(np.ascontiguousarray(frame[..., ::-1]))
     finally:
         writer.release()

@@ -1,4 +1,4 @@
-"""The report's own pictures: frames sized for a page, written beside it as PNG or animated WebP."""
+"""The report's own pictures: frames sized for a page, written beside it as PNG or H.264 MP4."""
 
 import math
 from pathlib import Path
@@ -9,7 +9,7 @@ from jaxtyping import UInt8
 
 from pastel_core.fileio.atomic import atomic_write_bytes
 from pastel_core.fileio.images import encode_png
-from pastel_core.fileio.video import encode_animated_webp
+from pastel_core.fileio.video import encode_mp4
 
 #: Small renders (the 32x24 test scene) are enlarged by a whole factor to at least this height, so
 #: pixels stay square and sharp; large ones are shrunk to at most the width (per panel).
@@ -67,5 +67,5 @@ class MediaFolder:
     def png(self, filename: str, image: UInt8[np.ndarray, "h w 3"]) -> str:
         return self._write(filename, encode_png(image))
 
-    def webp(self, filename: str, frames: UInt8[np.ndarray, "l h w 3"], fps: float) -> str:
-        return self._write(filename, encode_animated_webp(frames, fps))
+    def mp4(self, filename: str, frames: UInt8[np.ndarray, "l h w 3"], fps: float) -> str:
+        return self._write(filename, encode_mp4(frames, fps))

@@ -139,7 +139,7 @@ def _trajectory_section(run: RunFolder, media: MediaFolder) -> Section:
             return Section(missing=_absent(run, "expand", "prior"))
         size = display_size(record.height_px, record.width_px, max_width=320)
         frames = side_by_side([np.asarray(p) for p in panels], size)
-        src = media.webp(f"trajectory-{record.index}.webp", frames, fps)
+        src = media.mp4(f"trajectory-{record.index}.mp4", frames, fps)
         direction = ("random" if record.direction_uv is None else
                      "d = (" + ", ".join(f"{x:+.2f}" for x in record.direction_uv) + ")")
         section.rows.append({"index": record.index, "src": src, "labels": labels, "width": frames.shape[2],

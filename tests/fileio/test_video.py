@@ -1,4 +1,4 @@
-"""Videos for people: the lossless one is bit-exact, the preview plays, bad input is refused."""
+"""Videos for people: the lossless one is bit-exact, the MP4 is H.264 a browser plays, bad input is refused."""
 
 import numpy as np
 import pytest
@@ -14,17 +14,47 @@ def test_lossless_video_round_trips_exactly(tmp_path):
     assert read_video(tmp_path / "v.mkv").shape == (7, 24, 32, 3)  # padded to even sizes, black
 
 
-def test_preview_plays_and_pads_odd_sizes(tmp_path):
+def _boxes(data: bytes) -> list[str]:
+    """The top-level ISO BMFF boxes of an MP4, in file order (ISO/IEC 14496-12: 32-bit size, 4-byte type)."""
+    out, at = [], 0
+    while at + 8 <= len(data):
+        size = int.from_bytes(data[at:at + 4], "big")
+        out.append(data[at + 4:at + 8].decode("latin-1"))
+        if size == 1:
+            size = int.from_bytes(data[at + 8:at + 16], "big")
+        at += size if size else len(data)
+    return out
+
+
+def test_mp4_is_h264_yuv420p_with_the_index_first_and_pads_odd_sizes(tmp_path):
     frames = np.full((4, 23, 31, 3), 128, np.uint8)
+    frames[:, :, :10] = (200, 40, 90)
     write_mp4(tmp_path / "p.mp4", frames)
-    back = read_video(tmp_path / "p.mp4")
+    data = (tmp_path / "p.mp4").read_bytes()
+    boxes = _boxes(data)
+    assert boxes.index("moov") < boxes.index("mdat")  # +faststart: a browser starts before the download ends
+    assert b"avc1" in data and b"avcC" in data  # the sample entry of H.264 (ISO/IEC 14496-15)
+    back = read_video(tmp_path / "p.mp4")  # OpenCV's own FFmpeg decodes it
     assert back.shape == (4, 24, 32, 3)
-    assert abs(float(back[:, 4:-4, 4:-4].mean()) - 128) < 8  # lossy: MPEG-4 at its default quality
+    assert abs(float(back[:, 4:-4, 14:-4].mean()) - 128) < 3
+    assert np.abs(back[:, 4:-4, 2:8].astype(int) - (200, 40, 90)).mean() < 6  # colours survive 4:2:0
+
+
+def test_mp4_bytes_depend_only_on_the_frames(tmp_path):
+    import time
+
+    frames = np.random.default_rng(1).integers(0, 256, (5, 24, 32, 3), dtype=np.uint8)
+    write_mp4(tmp_path / "a.mp4", frames)
+    time.sleep(1.1)  # a creation time would differ
+    write_mp4(tmp_path / "b.mp4", frames)
+    assert (tmp_path / "a.mp4").read_bytes() == (tmp_path / "b.mp4").read_bytes()
 
 
 def test_bad_frames_and_unreadable_files_are_refused(tmp_path):
     with pytest.raises(ArtifactError, match="uint8 frames"):
         write_lossless_video(tmp_path / "v.mkv", np.zeros((2, 4, 4), np.uint8))
+    with pytest.raises(ArtifactError, match="p.mp4.*uint8 frames"):
+        write_mp4(tmp_path / "p.mp4", np.zeros((0, 4, 4, 3), np.uint8))
     (tmp_path / "junk.mkv").write_bytes(b"not a video")
     with pytest.raises(ArtifactError, match="junk.mkv"):
         read_video(tmp_path / "junk.mkv")
@@ -50,21 +80,9 @@ def test_lossless_video_bytes_depend_only_on_the_frames(tmp_path):
     assert payload[2:6] == struct.pack("<I", zlib.crc32(payload[6:]))  # a valid CRC-32 over the new UID
 
 
-def test_animated_webp_keeps_every_frame_and_its_timing(tmp_path):
-    import io
+def test_encode_mp4_is_the_file_write_mp4_writes(tmp_path):
+    from pastel_core.fileio.video import encode_mp4
 
-    from PIL import Image
-
-    from pastel_core.fileio.video import encode_animated_webp
-
-    ramp = np.linspace(0, 255, 5).round().astype(np.uint8)
-    frames = np.broadcast_to(ramp[:, None, None, None], (5, 24, 32, 3)).copy()  # one flat grey per frame
-    with Image.open(io.BytesIO(encode_animated_webp(frames, fps=20.0))) as movie:
-        assert movie.is_animated and movie.n_frames == 5 and movie.size == (32, 24)
-        for t in range(5):
-            movie.seek(t)
-            shown = np.asarray(movie.convert("RGB"))
-            assert movie.info["duration"] == 50
-            assert abs(float(shown.mean()) - ramp[t]) < 3  # lossy, flat: near exact
-    with pytest.raises(ArtifactError, match="uint8 frames"):
-        encode_animated_webp(np.zeros((0, 4, 4, 3), np.uint8))
+    frames = np.random.default_rng(2).integers(0, 256, (3, 16, 16, 3), dtype=np.uint8)
+    write_mp4(tmp_path / "a.mp4", frames, fps=20.0)
+    assert encode_mp4(frames, fps=20.0) == (tmp_path / "a.mp4").read_bytes()

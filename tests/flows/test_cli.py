@@ -106,5 +106,5 @@ def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
     exported = json.loads((tmp_path / "out" / "exports" / "transforms.json").read_text())
     assert len(exported["train_filenames"]) == 14  # the cameras of every input frame
     page = (tmp_path / "out" / "report.html").read_text()
-    assert "interpolation between the input views" in page and "poses: " in page and "trajectory-0.webp" in page
+    assert "interpolation between the input views" in page and "poses: " in page and "trajectory-0.mp4" in page
     assert "camera check" in page and "NOT TRUSTED" in page

@@ -18,11 +18,11 @@ def test_the_scene_report_in_chromium(tiny_cli_run, tmp_path):
     shot = tmp_path / "report.png"
     view = view_page(run / "report.html", screenshot=shot)
     assert not view.refused and not view.failed and not view.console_errors, view
-    assert len(view.images) >= 8 + 3 + 8 + 2
+    assert len(view.images) >= 8 + 3 + 8
     assert all(i["ok"] for i in view.images), [i for i in view.images if not i["ok"]]
-    assert all(v["ok"] for v in view.videos)
-    trajectories = [i for i in view.images if i["src"].endswith(".webp")]
-    assert len(trajectories) == len(json.loads((run / "stages" / "trajectory.json").read_text())["trajectories"])
+    trajectories = json.loads((run / "stages" / "trajectory.json").read_text())["trajectories"]
+    assert len(view.videos) == len(trajectories) and all(v["src"].endswith(".mp4") for v in view.videos)
+    assert all(v["ok"] for v in view.videos), view.videos  # H.264 that Chromium decodes: readyState >= 2
 
     report = json.loads((run / "report.json").read_text())
     headline = {m["key"]: m for m in view.metrics if m["headline"]}

@@ -12,6 +12,7 @@ from PIL import Image
 
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
 from pastel_core.evaluate.table import SPLIT_COLUMNS, format_metric
+from pastel_core.fileio.video import read_video
 from pastel_core.report.scene import write_scene_report
 from tests.helpers.cli import pastel
 
@@ -61,8 +62,9 @@ def test_every_link_is_a_file_beside_the_page(tiny_cli_run):
     run = tiny_cli_run["out"]
     page = parse(run / "report.html")
     assert "script" not in page.tags and "link" not in page.tags  # CSS inline, no code
-    images = [src for src in page.links if src.endswith((".png", ".webp"))]
-    assert len(images) >= 8 + 3 + 8 + 2, images  # input strip, panorama figures, trajectories, loss curves
+    images = [src for src in page.links if src.endswith(".png")]
+    assert len(images) >= 8 + 3 + 8, images  # input strip, panorama figures, loss curves, validation
+    assert [src for src in page.links if src.endswith(".mp4")]  # the trajectories
     anchors = [link for link in page.links if link.startswith("#")]
     assert {a[1:] for a in anchors} <= page.ids and len(anchors) == 8  # the navigation bar
     for link in (link for link in page.links if not link.startswith("#")):
@@ -97,11 +99,13 @@ def test_trajectories_play_every_step_side_by_side(tiny_cli_run):
     run = tiny_cli_run["out"]
     plan = json.loads((run / "stages" / "trajectory.json").read_text())
     for t in plan["trajectories"]:
-        with Image.open(run / "report_files" / f"trajectory-{t['index']}.webp") as movie:
-            assert movie.is_animated and movie.n_frames == len(t["source_frames"])
-            # warped | prior | rendered: three panels of the novel view's aspect, enlarged by a whole factor
-            k = movie.height // t["height_px"]
-            assert movie.height == k * t["height_px"] and movie.width == 3 * k * t["width_px"] + 2 * 4
+        movie = read_video(run / "report_files" / f"trajectory-{t['index']}.mp4")
+        assert len(movie) == len(t["source_frames"])
+        # warped | prior | rendered: three panels of the novel view's aspect, enlarged by a whole factor
+        # (padded to even sizes for 4:2:0 chroma)
+        k = movie.shape[1] // t["height_px"]
+        assert movie.shape[1] - k * t["height_px"] <= 1
+        assert movie.shape[2] - (3 * k * t["width_px"] + 2 * 4) in (0, 1)
 
 
 def test_a_copied_run_folder_rebuilds_without_its_store(tiny_cli_run, tmp_path):

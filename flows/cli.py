@@ -6,6 +6,7 @@
     pastel nightly ROOT --out OUT --dataset dycheck --preset default     nightly benchmark (exit 3 on regression)
     pastel ablate SCENE --out OUT [--groups components epsilon ...]     the paper's ablation tables
     pastel eval PRED_DIR SCENE --protocol dycheck [--json]               score a folder of predictions
+    pastel export RUN --to DIR [--store STORE]   a finished run's exports (PLY, scene4d.npz, DyCheck renders, ...)
     pastel synth OUT --preset tiny --seed 0      generate a synthetic scene (--shape room, --layout video...)
     pastel inspect SCENE_OR_RUN [--json]         print a scene's or a run's validated manifest
     pastel report RUN_OR_JOB                     rebuild report.html from a run's or a dataset job's artifacts
@@ -174,6 +175,15 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--lpips-linear", type=Path, default=None, help="LPIPS v0.1 alex.pth")
     p.add_argument("--json", action="store_true", help="print JSON (per-frame and mean); default: the table")
     _add_common(p)
+
+    p = sub.add_parser("export", help="write a finished run's exports again: cameras, splat.ply, scene4d.npz, "
+                                      "renders in DyCheck's layout, videos")
+    p.add_argument("run", type=Path, help="run folder (report.json)")
+    p.add_argument("--to", type=Path, required=True, help="folder to write (created; files there are replaced)")
+    p.add_argument("--store", type=Path, default=None, help="the run's artifact store, where it is no longer at "
+                                                            "the path report.json names")
+    p.add_argument("--json", action="store_true", help="print what was written as JSON")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
 
     p = sub.add_parser("bench", help="micro-benchmarks (speed, memory, coverage, readings, crash recovery); print "
                                      "JSON (the nightly dataset benchmark is pastel nightly)")

@@ -234,6 +234,18 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from pastel_core.exports.folder import export_run
+
+    written = export_run(args.run, args.to, args.store)
+    if args.json:
+        print(json.dumps({"to": str(Path(args.to).resolve()), "exports": written}, indent=2))
+    else:
+        for kind, path in written.items():
+            print(f"{kind}: {Path(args.to) / path}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from flows.benches import BENCHES
 
@@ -243,4 +255,4 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": cmd_run, "demo": cmd_demo, "dataset": cmd_dataset, "nightly": cmd_nightly,
             "ablate": cmd_ablate, "synth": cmd_synth, "inspect": cmd_inspect, "report": cmd_report,
-            "eval": cmd_eval, "bench": cmd_bench}
+            "eval": cmd_eval, "export": cmd_export, "bench": cmd_bench}

@@ -35,7 +35,7 @@ def reconstruct_scene(
     heavy_limit: str | None = None, until: str | None = None,
 ) -> RunReport:
     """Reconstruct one scene; writes ``out/report.json``, ``out/stages/*.json`` and, once the estimate stage
-    has run, the cameras in ``out/exports/``.
+    has run, the cameras in ``out/exports/`` (after the evaluate stage, the results too).
 
     ``heavy_limit``: a Prefect global concurrency limit the heavy stages take a slot of (a dataset job's).
     ``until``: the last stage to run (one of ``pastel_core.stages.STAGES``); the report covers the stages up
@@ -60,6 +60,7 @@ def reconstruct_scene(
         rendered = runner.run("render", render, scene_artifact, fitted, refined, plan, pano, params.render, store)
         scores = runner.run("evaluate", evaluate, scene_artifact, rendered, filled, params.evaluate, store)
         runner.export_metrics(scores)
+        runner.publish_results(scene_artifact, rendered, scores)
     except StopAfterStage:
         pass
     except Exception:

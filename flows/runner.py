@@ -18,8 +18,10 @@ from pydantic import BaseModel
 
 import pastel_core
 from pastel_core.artifacts.evaluate import EvaluationArtifact
+from pastel_core.artifacts.gaussians import RenderArtifact
 from pastel_core.artifacts.models import CameraCheck, SceneArtifact
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
+from pastel_core.exports.folder import export_results
 from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.locks import exclusive
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
@@ -109,6 +111,18 @@ class StageRunner:
             get_run_logger().warning("cameras not exported: %s", one_line(exc))
             return
         self.exports = {kind: f"exports/{getattr(written, kind)}" for kind in ("transforms", "colmap", "images")}
+
+    def publish_results(self, scene: SceneArtifact, rendered: RenderArtifact,
+                        scores: EvaluationArtifact | None) -> None:
+        """``OUT/exports/``: the 4D scene, its renders in DyCheck's layout and the videos for other tools
+        (``pastel_core.exports.folder``). A failed export is a warning: every result stays in the store, and
+        ``pastel export`` writes them again."""
+        try:
+            written = export_results(self.out_dir / "exports", scene, rendered, scores, self.store)
+        except Exception as exc:  # noqa: BLE001
+            get_run_logger().warning("results not exported: %s", one_line(exc))
+            return
+        self.exports |= {kind: f"exports/{path}" for kind, path in written.paths().items()}
 
     def _run_task(self, stage: str, task: Task, args: tuple) -> tuple[Any, bool]:
         """(manifest, cache hit); a cached manifest whose files are damaged is recomputed.

@@ -46,7 +46,24 @@ def render() -> str:
         for name, field in model.model_fields.items():
             lines.append(f"| `{name}` | `{_type_name(field.annotation)}` | {field.description or ''} |")
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + _scene4d_section())
+
+
+def _scene4d_section() -> list[str]:
+    """``OUT/exports/scene4d.npz`` (``pastel_core.exports.scene4d``): its arrays, and how to move it."""
+    from pastel_core.exports.scene4d import POSITIONS_SNIPPET, SCHEMA
+
+    lines = ["## scene4d.npz (OUT/exports/)", "",
+             "The whole dynamic scene, written after the evaluate stage and by `pastel export`: an uncompressed NPZ "
+             "(`np.load`, no pickle). Ns static Gaussians, Nd dynamic ones, K motion bases, T frames (the "
+             "training frames).",
+             "", "| array | dtype, shape | meaning |", "|---|---|---|"]
+    lines += [f"| `{name}` | {shape} | {meaning} |" for name, (shape, meaning) in SCHEMA.items()]
+    lines += ["", "A dynamic Gaussian at frame t blends the bases' 6D rotations and translations with its weights, "
+              "turns the blended 6D vector into a rotation (Gram-Schmidt on its two rows), and moves its canonical "
+              "centre (and orientation) by it; static Gaussians do not move. With NumPy alone:", "",
+              "```python", POSITIONS_SNIPPET.rstrip(), "```", ""]
+    return lines
 
 
 if __name__ == "__main__":

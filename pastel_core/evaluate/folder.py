@@ -1,6 +1,8 @@
-"""Scoring any method's predictions: a folder of images in MoSca's layout
-(one image per evaluation frame, matched to the split's frames in sorted
-file-name order), against a scene's ground truth under a named protocol.
+"""Scoring any method's predictions: a folder of images, one per evaluation
+frame, against a scene's ground truth under a named protocol. Images named
+by the frames' item ids (DyCheck's layout, and ``pastel export``'s
+``renders/novel_view/<split>/``) are matched by name; any other names
+(MoSca's layout) are matched to the split's frames in sorted order.
 
 ``pastel eval PRED_DIR SCENE --protocol dycheck --json`` calls this, so other
 methods are scored by the same code as pastel's own renders.
@@ -23,15 +25,20 @@ from pastel_core.fileio.store import ArtifactStore
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
 
-def read_predictions(pred_dir: Path, count: int, width: int, height: int) -> np.ndarray:
-    """uint8 [count, H, W, 3] from the sorted image files of ``pred_dir``."""
+def read_predictions(pred_dir: Path, item_ids: tuple[str, ...], width: int, height: int) -> np.ndarray:
+    """uint8 [N, H, W, 3] for the split's frames ``item_ids``: the images named by item id (DyCheck's layout,
+    ``pastel export``'s) when there is one for each, else the sorted image files of ``pred_dir``."""
     pred_dir = Path(pred_dir)
     if not pred_dir.is_dir():
         raise SceneError(pred_dir, "prediction folder does not exist")
     files = sorted(p for p in pred_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    count = len(item_ids)
     if len(files) != count:
         raise SceneError(pred_dir, f"{len(files)} prediction images but the split has {count} frames "
-                                   "(one image per frame, in sorted name order)")
+                                   "(one image per frame, named by item id or in sorted name order)")
+    by_id = {p.stem: p for p in files}
+    if set(by_id) == set(item_ids):
+        files = [by_id[i] for i in item_ids]
     out = np.zeros((count, height, width, 3), np.uint8)
     for i, path in enumerate(files):
         try:
@@ -53,7 +60,7 @@ def evaluate_folder(pred_dir: Path, scene: SceneArtifact, split: str, cfg: Evalu
     if split not in scene.splits or scene.splits[split].rgb is None:
         raise SceneError(Path(scene.source.root), f"no '{split}' split with images to evaluate against")
     s = scene.splits[split]
-    pred = read_predictions(pred_dir, s.num_frames, s.width, s.height)
+    pred = read_predictions(pred_dir, s.item_ids, s.width, s.height)
     protocol = get_protocol(resolve_protocol(cfg.protocol, scene))
     model, reason = lpips_or_reason(cfg)
     method = Path(pred_dir).name

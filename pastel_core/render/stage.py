@@ -40,8 +40,10 @@ class RenderConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     splits: tuple[str, ...] = Field(("val", "beyond", "holdout"),
                                     description="Evaluation splits to render, where present.")
-    export_frames: tuple[int, ...] = Field((), description="Training frames to export as 3DGS PLY, besides the "
-                                                           "canonical one.")
+    export_frames: tuple[int, ...] = Field((), description="Training frames to export as 3DGS PLY "
+                                                           "(OUT/exports/frames/<t>.ply), besides the canonical one.")
+    export_every: int = Field(0, ge=0, description="Also export every n-th training frame as a 3DGS PLY "
+                                                   "(0: none; 1: every frame).")
     video_fps: float = Field(10.0, gt=0, description="Frame rate of the trajectory MP4s.")
     device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
     panorama_background: bool = Field(True, description="Show the inpainted panorama where no Gaussian covers a "
@@ -114,8 +116,9 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
             videos.append(store.put_file(MediaType.MP4, lambda p, v=frames: write_mp4(p, v, cfg.video_fps),
                                          f"trajectory {record.index} rendered"))
     canonical = final.bases.canonical_t
+    chosen = set(cfg.export_frames) | (set(range(0, final.num_frames, cfg.export_every)) if cfg.export_every else set())
     frame_plys = {str(t): splat_ply_at(final, t, store, f"3DGS PLY at frame {t}")
-                  for t in cfg.export_frames if 0 <= t < final.num_frames}
+                  for t in sorted(chosen) if 0 <= t < final.num_frames}
     return RenderArtifact(predictions=predictions, trajectory_videos=tuple(videos),
                           splat_ply=splat_ply_at(final, canonical, store, f"3DGS PLY at canonical frame {canonical}"),
                           motion=save_checkpoint(final, store, "4D Gaussian scene (canonical + motion)"),

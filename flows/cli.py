@@ -30,6 +30,16 @@ SHAPES = ("arc", "room", "tabletop", "orbit")
 #: Old command names, still accepted: each prints one deprecation line, then runs its new name.
 RENAMED = {"benchmark": "nightly"}
 
+#: Exit codes (``pastel --help``, README "Commands"; tests/flows/test_exit_codes.py).
+EXIT_OK, EXIT_SCENE_FAILED, EXIT_USAGE, EXIT_REGRESSION, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+EXIT_CODES = """exit codes:
+  0    success
+  1    a scene failed (pastel run, demo, dataset, nightly, ablate): its data or a stage, named on stderr
+  2    a usage or configuration error, found before any work started (bad option, key, value or path)
+  3    pastel nightly: a benchmark regression against the previous night or the paper
+  4    an internal error of pastel (a bug: please report it with the log file stderr names)
+  130  interrupted (completed stages are cached: run the same command again to resume)"""
+
 
 def _params_epilog() -> str:
     from pastel_core.params import describe_fields
@@ -61,6 +71,11 @@ def _add_params(p: argparse.ArgumentParser, preset: bool = True) -> None:
         p.add_argument("--preset", default="default", help="named preset applied first: default, paper, smoke")
 
 
+def _add_json(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--json", action="store_true", help=f"print {what} as JSON on stdout (logs and progress stay "
+                                                       "on stderr)")
+
+
 def _add_until(p: argparse.ArgumentParser) -> None:
     from pastel_core.stages import STAGES
 
@@ -89,7 +104,11 @@ def _add_job(p: argparse.ArgumentParser) -> None:
 def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     """``with_params_help``: list every parameter in the help (imports every stage's config, and so Numba,
     whose cache folder must be set first: only when help is asked for)."""
-    parser = argparse.ArgumentParser(prog="pastel", description="PASTEL 4D reconstruction pipeline")
+    import pastel_core
+
+    parser = argparse.ArgumentParser(prog="pastel", description="PASTEL 4D reconstruction pipeline",
+                                     epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"pastel {pastel_core.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     fmt = argparse.RawDescriptionHelpFormatter
     epilog = _params_epilog() if with_params_help else None
@@ -104,6 +123,7 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     _add_common(p)
     _add_params(p)
     _add_until(p)
+    _add_json(p, "the run report (report.json)")
 
     p = sub.add_parser("run", help="reconstruct one scene", epilog=epilog, formatter_class=fmt)
     p.add_argument("scene", type=Path)
@@ -112,6 +132,7 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     _add_common(p)
     _add_params(p)
     _add_until(p)
+    _add_json(p, "the run report (report.json)")
 
     p = sub.add_parser("dataset", help="reconstruct every scene of a dataset root", epilog=epilog,
                        formatter_class=fmt)
@@ -121,6 +142,7 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     _add_params(p)
     _add_job(p)
     _add_until(p)
+    _add_json(p, "the job's summary (summary.json)")
 
     p = sub.add_parser("nightly", help="nightly benchmark: a dataset with a fixed preset, compared with the "
                                        "previous night and the paper (formerly pastel benchmark)")
@@ -133,6 +155,7 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
                    help="allowed worsening before a regression, e.g. psnr=0.3 (repeatable)")
     _add_common(p)
     _add_job(p)
+    _add_json(p, "the night's record (as written to history/)")
 
     p = sub.add_parser("ablate", help="the paper's ablation tables on one scene", epilog=epilog,
                        formatter_class=fmt)
@@ -217,17 +240,21 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return _parser(with_params_help=any(a in ("-h", "--help") for a in argv)).parse_args(argv)
 
 
+def _error_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else ""
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    from flows.commands import COMMANDS
+    from flows.commands import COMMANDS, SceneFailed
 
-    log_path = None
     try:
         return COMMANDS[args.command](args)
     except KeyboardInterrupt:
         print("pastel: interrupted; completed stages are cached: run the same command again to resume",
               file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except Exception as exc:
         if getattr(args, "debug", False):
             raise
@@ -239,12 +266,16 @@ def main(argv: list[str] | None = None) -> int:
             import logging
 
             logging.getLogger("pastel.cli").error("pastel %s failed", args.command, exc_info=exc)
-        lines = str(exc).strip().splitlines()
-        text = lines[0] if lines else ""
-        kind = "" if isinstance(exc, PastelError | FileNotFoundError | FileExistsError) else f"{type(exc).__name__}: "
         where = f" (log: {log_path})" if log_path else " (run with --debug for the traceback)"
-        print(f"pastel: error: {kind}{text}{where}", file=sys.stderr)
-        return 2
+        cause = exc.__cause__ if isinstance(exc, SceneFailed) and exc.__cause__ is not None else exc
+        if isinstance(exc, SceneFailed):
+            code, kind = EXIT_SCENE_FAILED, ""
+        elif isinstance(exc, PastelError | OSError):  # what the user gave: a bad option, value or path
+            code, kind = EXIT_USAGE, ""
+        else:
+            code, kind = EXIT_INTERNAL, f"internal error: {type(cause).__name__}: "
+        print(f"pastel: error: {kind}{_error_line(cause)}{where}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

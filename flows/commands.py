@@ -5,12 +5,31 @@ import contextlib
 import json
 import logging
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from flows.console import log_file_path, print_table, progress_bars, route_logs, stderr
 from flows.environment import configure_prefect, shared_server, work_dir_from_env
 
 _log_path: Path | None = None
+
+
+class SceneFailed(Exception):
+    """A scene's reconstruction failed on its data or in a stage (exit 1); the error is ``__cause__``."""
+
+
+@contextlib.contextmanager
+def _scene_failures() -> Iterator[None]:
+    """Errors of the scene's data or of a stage (pastel's typed errors, but not configuration ones, and the
+    operating system's) as ``SceneFailed``; anything else is left as it is (an internal error)."""
+    from pastel_core.errors import ConfigError, PastelError
+
+    try:
+        yield
+    except ConfigError:
+        raise
+    except (PastelError, OSError) as exc:
+        raise SceneFailed(str(exc)) from exc
 
 
 def current_log_path() -> Path | None:
@@ -69,21 +88,28 @@ def _print_report(report, out: Path) -> None:
 
 def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
     from pastel_core.artifacts.models import SceneKind
+    from pastel_core.errors import ConfigError
     from pastel_core.scenes.casual import probe_video
     from pastel_core.scenes.source import detect_kind, require_text_path
 
+    if not scene.exists():
+        raise ConfigError(f"{scene.resolve()}: no such scene folder or video file")
     # before Prefect starts: run names and reports are JSON text, and a scene pastel cannot read is one line
-    require_text_path(scene.resolve())
-    if detect_kind(scene.resolve()) is SceneKind.VIDEO:
-        probe_video(scene.resolve())
-    work, store = _setup(args, "run")
-    params = _params(args)
+    with _scene_failures():
+        require_text_path(scene.resolve())
+        if detect_kind(scene.resolve()) is SceneKind.VIDEO:
+            probe_video(scene.resolve())
+    work, store = _setup(args, "run")  # sets Numba's cache folder, which the stages' configs import
+    params = _params(args)  # the whole ReconstructParams, validated before any stage runs
     from flows.reconstruct import reconstruct_scene
 
-    with _progress(args):
+    with _progress(args), _scene_failures():
         report = reconstruct_scene(scene=scene.resolve(), out=out.resolve(), store=store, params=params,
                                    until=args.until)
-    _print_report(report, out.resolve())
+    if args.json:
+        print(json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))
+    else:
+        _print_report(report, out.resolve())
     return 0
 
 
@@ -118,11 +144,14 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     with _workers_server(args), _progress(args):
         summary = reconstruct_dataset(root=args.root.resolve(), out=args.out.resolve(), store=store,
                                       params=params, job=job)
-    print_table(f"{summary.root}: {len(summary.scenes) - len(summary.failed)}/{len(summary.scenes)} completed "
-                f"in {summary.seconds:.0f} s", summary_rows(summary))
-    print(f"summary: {args.out.resolve() / 'summary.md'}")
-    if (args.out.resolve() / "report.html").is_file():
-        print(f"report: {args.out.resolve() / 'report.html'}")
+    if args.json:
+        print(json.dumps(summary.model_dump(mode="json"), indent=2, sort_keys=True))
+    else:
+        print_table(f"{summary.root}: {len(summary.scenes) - len(summary.failed)}/{len(summary.scenes)} "
+                    f"completed in {summary.seconds:.0f} s", summary_rows(summary))
+        print(f"summary: {args.out.resolve() / 'summary.md'}")
+        if (args.out.resolve() / "report.html").is_file():
+            print(f"report: {args.out.resolve() / 'report.html'}")
     for o in summary.failed:
         print(f"pastel: scene {o.scene} failed: {o.failed_stage + ': ' if o.failed_stage else ''}{o.error} "
               f"(log: {_log_path})", file=sys.stderr)
@@ -141,9 +170,12 @@ def cmd_nightly(args: argparse.Namespace) -> int:
         record = benchmark(root=args.root.resolve(), out=args.out.resolve(), store=store, dataset=args.dataset,
                            preset=args.preset, history=args.history.resolve() if args.history else None,
                            tolerance=tolerance, job=job)
-    print((args.out.resolve() / "benchmark.md").read_text())
-    if (args.out.resolve() / "report.html").is_file():
-        print(f"report: {args.out.resolve() / 'report.html'}")
+    if args.json:
+        print(json.dumps(record.model_dump(mode="json"), indent=2, sort_keys=True))
+    else:
+        print((args.out.resolve() / "benchmark.md").read_text())
+        if (args.out.resolve() / "report.html").is_file():
+            print(f"report: {args.out.resolve() / 'report.html'}")
     if record.summary.failed:
         return 1
     return 3 if record.regressions else 0

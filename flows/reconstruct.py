@@ -13,8 +13,9 @@ from prefect import flow
 from flows.runner import StageRunner, StopAfterStage
 from pastel_core.artifacts.report import RunReport
 from pastel_core.evaluate.holdout import holdout_config
+from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.store import StoreSpec
-from pastel_core.params import ReconstructParams
+from pastel_core.params import ReconstructParams, params_yaml
 from pastel_core.scenes.source import describe_scene
 from pastel_core.stages import STAGES, require_stage
 from tasks.estimate import estimate
@@ -34,7 +35,8 @@ def reconstruct_scene(
     scene: Path, out: Path, store: StoreSpec, params: ReconstructParams = ReconstructParams(),  # noqa: B008
     heavy_limit: str | None = None, until: str | None = None,
 ) -> RunReport:
-    """Reconstruct one scene; writes ``out/report.json``, ``out/stages/*.json`` and, once the estimate stage
+    """Reconstruct one scene; writes ``out/params.yaml`` (every parameter, resolved: ``--config`` repeats the
+    run with it), ``out/report.json``, ``out/stages/*.json`` and, once the estimate stage
     has run, the cameras in ``out/exports/`` (after the evaluate stage, the results too).
 
     ``heavy_limit``: a Prefect global concurrency limit the heavy stages take a slot of (a dataset job's).
@@ -42,6 +44,7 @@ def reconstruct_scene(
     to it.
     """
     runner = StageRunner(store, out, heavy_limit, None if require_stage(until) == list(STAGES)[-1] else until)
+    atomic_write_text(Path(out) / "params.yaml", params_yaml(params))
     source = None
     try:
         source = describe_scene(scene)

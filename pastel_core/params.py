@@ -97,6 +97,14 @@ def with_overrides(params: M, overrides: dict[str, Any], origin: str = "--set") 
         raise ConfigError(f"{origin}: {loc}: {first['msg']} (got {first.get('input')!r})") from None
 
 
+def params_yaml(params: BaseModel) -> str:
+    """``params`` fully resolved as YAML (every field, nested like the model): ``--config`` reads it back to
+    the same parameters, so a run folder's ``params.yaml`` repeats the run."""
+    header = ("# every parameter of this run, resolved (preset, --config, --set); repeat the run with\n"
+              "#   pastel run SCENE --out OUT --config params.yaml\n")
+    return header + yaml.safe_dump(params.model_dump(mode="json"), sort_keys=False, allow_unicode=True)
+
+
 def _flatten(data: dict, prefix: str = "") -> dict[str, Any]:
     out = {}
     for key, value in data.items():

@@ -1,7 +1,13 @@
 """``FitConfig``: the fit stage's settings, which the optimisation loop
 (``loop.py``) and the refinement read too."""
 
+from typing import Annotated, Literal
+
 from pydantic import BaseModel, ConfigDict, Field
+
+#: A torch device as the configs name it: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
+DeviceName = Annotated[str, Field(pattern=r"^(auto|cpu|cuda(:[0-9]+)?)$")]
+RasterBackend = Literal["auto", "fused", "torch", "gsplat"]
 
 
 class FitConfig(BaseModel):
@@ -38,6 +44,6 @@ class FitConfig(BaseModel):
     min_opacity: float = Field(0.005, gt=0, lt=1, description="Prune below this opacity.")
     background: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Background colour.")
     seed: int = Field(0, description="Seed of frame order, initialisation and densification.")
-    backend: str = Field("auto", description="Rasterizer backend: auto (gsplat on CUDA, fused on CPU) | fused | "
-                                             "torch | gsplat.")
-    device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
+    backend: RasterBackend = Field("auto", description="Rasterizer backend: auto (gsplat on CUDA, fused on CPU) | "
+                                                       "fused | torch | gsplat.")
+    device: DeviceName = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")

@@ -5,6 +5,7 @@ evaluation scores)."""
 
 import time
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -25,7 +26,8 @@ class PriorConfig(BaseModel):
     """Generative prior: backend and its options."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    backend: str = Field("panorama", description="inpaint | panorama (offline) | trajectorycrafter (CUDA).")
+    backend: Literal["inpaint", "panorama", "trajectorycrafter"] = Field(
+        "panorama", description="inpaint | panorama (offline) | trajectorycrafter (CUDA).")
     num_reference: int = Field(10, ge=1, description="Input frames passed as reference (TrajectoryCrafter: 10).")
     prompt: str | None = Field(None, description="Optional text prompt for backends that take one.")
     inpaint_radius_px: int = Field(3, ge=1, description="OpenCV inpainting radius.")

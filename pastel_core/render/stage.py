@@ -29,6 +29,7 @@ from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.splat_ply import write_splat_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_mp4
+from pastel_core.fit.config import DeviceName
 from pastel_core.gaussians.background import PanoramaBackground
 from pastel_core.gaussians.checkpoint import load_checkpoint, save_checkpoint
 from pastel_core.gaussians.model import GaussianScene, resolve_device
@@ -45,7 +46,7 @@ class RenderConfig(BaseModel):
     export_every: int = Field(0, ge=0, description="Also export every n-th training frame as a 3DGS PLY "
                                                    "(0: none; 1: every frame).")
     video_fps: float = Field(10.0, gt=0, description="Frame rate of the trajectory MP4s.")
-    device: str = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
+    device: DeviceName = Field("auto", description="auto (CUDA when available) | cpu | cuda[:N].")
     panorama_background: bool = Field(True, description="Show the inpainted panorama where no Gaussian covers a "
                                                         "pixel (background.py); False: black.")
 

@@ -80,10 +80,11 @@ def test_worker_processes_share_one_server(tiny_dataset, tiny_dataset_job, tmp_p
     parameters, and nothing is written there); c-broken's ingest runs and fails in its worker."""
     result = pastel("dataset", tiny_dataset, "--out", tmp_path / "out", "--work", tmp_path / "work", "--preset",
                     "smoke", "--workers", "2", "--only", "a-tiny0", "c-broken", "--store",
-                    tiny_dataset_job[2].root,
+                    tiny_dataset_job[2].root, "--json",
                     env_extra={"PREFECT_LOGGING_LEVEL": "INFO"})  # a worker's own server would say so on stderr
     assert result.returncode == 1, result.stderr[-3000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert json.loads(result.stdout) == summary  # --json: the summary alone on stdout, the logs on stderr
     assert [(s["scene"], s["status"]) for s in summary["scenes"]] == [("a-tiny0", "completed"),
                                                                        ("c-broken", "failed")]
     assert summary["scenes"][0]["metrics"]["psnr"] > 15 and summary["scenes"][0]["cached_stages"] == 10

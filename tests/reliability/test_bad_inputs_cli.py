@@ -18,7 +18,7 @@ def test_pastel_run_on_a_broken_video_is_one_line(tmp_path):
     video = tmp_path / "clip.mp4"
     video.write_bytes(TRUNCATED_MP4)
     result = pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "work", "--no-progress")
-    assert result.returncode != 0
+    assert result.returncode == 1  # a scene that failed, not a usage error
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "clip.mp4" in lines[0] and "cannot open" in lines[0], result.stderr[-2000:]
 

@@ -1,13 +1,9 @@
 """``FitConfig``: the fit stage's settings, which the optimisation loop
 (``loop.py``) and the refinement read too."""
 
-from typing import Annotated, Literal
-
 from pydantic import BaseModel, ConfigDict, Field
 
-#: A torch device as the configs name it: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
-DeviceName = Annotated[str, Field(pattern=r"^(auto|cpu|cuda(:[0-9]+)?)$")]
-RasterBackend = Literal["auto", "fused", "torch", "gsplat"]
+from pastel_core.gaussians.model import DeviceName, RasterBackend
 
 
 class FitConfig(BaseModel):

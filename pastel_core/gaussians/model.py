@@ -6,16 +6,23 @@ logits (RGB through a sigmoid, as Shape of Motion does; no SH on CPU).
 """
 
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import numpy as np
 import torch
 from jaxtyping import Float
+from pydantic import Field
 from torch import Tensor, nn
 
 from pastel_core.gaussians.motion import MotionBases
 from pastel_core.gaussians.rasterize import Rasterized, rasterize
 
 PARAM_NAMES = ("means", "quats", "log_scales", "opacity_logits", "color_logits")
+
+#: A torch device as the configs name it: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
+DeviceName = Annotated[str, Field(pattern=r"^(auto|cpu|cuda(:[0-9]+)?)$")]
+#: ``rasterize()``'s backends (``auto``: gsplat on CUDA, fused on CPU).
+RasterBackend = Literal["auto", "fused", "torch", "gsplat"]
 
 
 def resolve_device(name: str) -> torch.device:

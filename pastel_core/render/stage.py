@@ -29,10 +29,9 @@ from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.fileio.splat_ply import write_splat_ply
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_mp4
-from pastel_core.fit.config import DeviceName
 from pastel_core.gaussians.background import PanoramaBackground
 from pastel_core.gaussians.checkpoint import load_checkpoint, save_checkpoint
-from pastel_core.gaussians.model import GaussianScene, resolve_device
+from pastel_core.gaussians.model import DeviceName, GaussianScene, resolve_device
 
 
 class RenderConfig(BaseModel):
@@ -83,6 +82,12 @@ def splat_ply_at(model: GaussianScene, t: int, store: ArtifactStore, meaning: st
     return store.put_file(MediaType.PLY, lambda p: write_splat_ply(p, *arrays), meaning)
 
 
+def export_frame_indices(cfg: RenderConfig, num_frames: int) -> list[int]:
+    """The frames exported as 3DGS PLY: ``export_frames`` and every ``export_every``-th, within the scene."""
+    every = set(range(0, num_frames, cfg.export_every)) if cfg.export_every else set()
+    return sorted(t for t in set(cfg.export_frames) | every if 0 <= t < num_frames)
+
+
 def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: GaussianSceneArtifact,
                  plan: TrajectoryArtifact, panorama: PanoramaArtifact, cfg: RenderConfig,
                  store: ArtifactStore) -> RenderArtifact:
@@ -117,9 +122,8 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
             videos.append(store.put_file(MediaType.MP4, lambda p, v=frames: write_mp4(p, v, cfg.video_fps),
                                          f"trajectory {record.index} rendered"))
     canonical = final.bases.canonical_t
-    chosen = set(cfg.export_frames) | (set(range(0, final.num_frames, cfg.export_every)) if cfg.export_every else set())
     frame_plys = {str(t): splat_ply_at(final, t, store, f"3DGS PLY at frame {t}")
-                  for t in sorted(chosen) if 0 <= t < final.num_frames}
+                  for t in export_frame_indices(cfg, final.num_frames)}
     return RenderArtifact(predictions=predictions, trajectory_videos=tuple(videos),
                           splat_ply=splat_ply_at(final, canonical, store, f"3DGS PLY at canonical frame {canonical}"),
                           motion=save_checkpoint(final, store, "4D Gaussian scene (canonical + motion)"),

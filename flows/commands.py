@@ -103,7 +103,7 @@ def _run_scene(args: argparse.Namespace, scene: Path, out: Path) -> int:
     params = _params(args)  # the whole ReconstructParams, validated before any stage runs
     from flows.reconstruct import reconstruct_scene
 
-    with _progress(args), _scene_failures():
+    with shared_server(), _progress(args), _scene_failures():
         report = reconstruct_scene(scene=scene.resolve(), out=out.resolve(), store=store, params=params,
                                    until=args.until)
     if args.json:
@@ -129,19 +129,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return _run_scene(args, scene, args.out or work / "runs" / scene.name)
 
 
-def _workers_server(args: argparse.Namespace):
-    """One local Prefect server for worker processes (every runner but threads)."""
-    other_processes = getattr(args, "workers", 0) or getattr(args, "runner", None) not in (None, "thread")
-    return shared_server() if other_processes else contextlib.nullcontext()
-
-
 def cmd_dataset(args: argparse.Namespace) -> int:
     work, store = _setup(args, "dataset")
     params, job = _params(args), _job(args)
     from flows.dataset import reconstruct_dataset
     from pastel_core.jobs.dataset import summary_rows
 
-    with _workers_server(args), _progress(args):
+    with shared_server(), _progress(args):
         summary = reconstruct_dataset(root=args.root.resolve(), out=args.out.resolve(), store=store,
                                       params=params, job=job)
     if args.json:
@@ -166,7 +160,7 @@ def cmd_nightly(args: argparse.Namespace) -> int:
     job = _job(args)
     from flows.benchmark import benchmark
 
-    with _workers_server(args), _progress(args):
+    with shared_server(), _progress(args):
         record = benchmark(root=args.root.resolve(), out=args.out.resolve(), store=store, dataset=args.dataset,
                            preset=args.preset, history=args.history.resolve() if args.history else None,
                            tolerance=tolerance, job=job)
@@ -188,7 +182,7 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     params = _params(args)
     from flows.ablate import ablate
 
-    with _progress(args):
+    with shared_server(), _progress(args):
         table = ablate(scene=args.scene.resolve(), out=args.out.resolve(), store=store, params=params,
                        groups=tuple(args.groups or ABLATE_GROUPS))
     print((args.out.resolve() / "ablation.md").read_text())

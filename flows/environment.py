@@ -7,6 +7,8 @@ real server, or any other override, wins.
 
 import contextlib
 import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -70,11 +72,14 @@ def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
 
 @contextlib.contextmanager
 def shared_server() -> Iterator[str | None]:
-    """One local Prefect server for this process and every worker it starts.
+    """One local Prefect server for this process and every worker it starts, which dies with this process.
 
     Without it, each worker process of the embedded mode starts its own
     temporary server on the same database (7-10 s each, lock contention).
-    A ``PREFECT_API_URL`` already set (a real server) is used as is. Yields
+    A watchdog process (``flows/server_watch.py``) stops the server when
+    this process is gone, also after a SIGKILL or a SIGTERM, which skip the
+    ``atexit`` hook Prefect stops its own temporary server with. A
+    ``PREFECT_API_URL`` already set (a real server) is used as is. Yields
     the API URL.
     """
     if os.environ.get("PREFECT_API_URL"):
@@ -83,7 +88,20 @@ def shared_server() -> Iterator[str | None]:
     from prefect.server.api.server import SubprocessASGIServer
     from prefect.settings import PREFECT_API_URL, temporary_settings
 
-    server = SubprocessASGIServer()
+    class WatchedServer(SubprocessASGIServer):
+        """Prefect's temporary server, with a watchdog from the moment its process starts (the first start
+        migrates the database: tens of seconds before it answers)."""
+
+        watchdogs: list[subprocess.Popen] = []
+
+        def _run_uvicorn_command(self) -> subprocess.Popen:
+            process = super()._run_uvicorn_command()
+            self.watchdogs.append(subprocess.Popen(
+                [sys.executable, "-m", "flows.server_watch", str(os.getpid()), str(process.pid)],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            return process
+
+    server = WatchedServer()
     server.start()
     os.environ["PREFECT_API_URL"] = server.api_url
     try:
@@ -97,3 +115,10 @@ def shared_server() -> Iterator[str | None]:
         APILogWorker.drain_all(timeout=30)
         os.environ.pop("PREFECT_API_URL", None)
         server.stop()
+        for watchdog in WatchedServer.watchdogs:
+            try:
+                watchdog.wait(timeout=5)  # it returns once its server is gone
+            except subprocess.TimeoutExpired:
+                watchdog.kill()
+                watchdog.wait()
+        WatchedServer.watchdogs.clear()

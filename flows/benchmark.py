@@ -34,7 +34,8 @@ from pastel_core.report.dataset import write_dataset_report
 from tasks.publish import artifact_key
 
 
-@flow(name="benchmark", flow_run_name="benchmark-{dataset}-{preset}", validate_parameters=True)
+@flow(name="benchmark", flow_run_name="benchmark-{dataset}-{preset}", validate_parameters=True, retries=1,
+      retry_delay_seconds=60)
 def benchmark(
     root: Path, out: Path, store: StoreSpec,
     dataset: Literal["dycheck", "kubric4d", "nsff", "synthetic"] = "dycheck",

@@ -41,9 +41,11 @@ from pastel_core.params import ReconstructParams
 from pastel_core.report.dataset import write_dataset_report
 from pastel_core.scenes.source import NOT_UTF8, printable_path
 from tasks.publish import artifact_key
+from tasks.retries import SCENE_RETRIES, transient_failure
 
 
-@task(name="scene", cache_policy=NO_CACHE, task_run_name="scene-{scene.name}")
+@task(name="scene", cache_policy=NO_CACHE, task_run_name="scene-{scene.name}", retries=SCENE_RETRIES,
+      retry_delay_seconds=30, retry_condition_fn=transient_failure)
 def scene_job(scene: Path, root: Path, out: Path, store: StoreSpec, params: ReconstructParams,
               heavy_limit: str, until: str | None = None) -> RunReport:
     """One scene's ``reconstruct_scene`` (a subflow: its own run in the UI), if it lies inside ``root``."""
@@ -93,7 +95,8 @@ class _HeavyLimit:
                     pass
 
 
-@flow(name="reconstruct-dataset", flow_run_name="dataset-{root.name}", validate_parameters=True)
+@flow(name="reconstruct-dataset", flow_run_name="dataset-{root.name}", validate_parameters=True, retries=1,
+      retry_delay_seconds=60)
 def reconstruct_dataset(
     root: Path, out: Path, store: StoreSpec,
     params: ReconstructParams = ReconstructParams(),  # noqa: B008

@@ -25,6 +25,7 @@ from prefect.settings import PREFECT_API_URL
 from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.stages import stage_code_version
+from tasks.retries import RETRY_DELAYS, STAGE_RETRIES, transient_failure
 
 #: Task arguments that say where to write, not what to compute.
 LOCATION_ARGS = ("store",)
@@ -95,11 +96,15 @@ def follow_moved_store(store: StoreSpec, key: str) -> bool:
 
 
 def bind_to_store(task: Task, stage: str, store: StoreSpec, refresh: bool = False) -> Task:
-    """The task with its results and cache records kept in ``store``."""
+    """The task with its results and cache records kept in ``store``, retried on transient errors
+    (``tasks/retries.py``)."""
     return task.with_options(
         cache_policy=stage_cache_policy(stage).configure(key_storage=cache_keys_dir(store)),
         result_storage=results_dir(store),
         result_serializer="json",
         persist_result=True,
         refresh_cache=refresh,
+        retries=STAGE_RETRIES,
+        retry_delay_seconds=RETRY_DELAYS,
+        retry_condition_fn=transient_failure,
     )

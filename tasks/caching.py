@@ -42,11 +42,35 @@ class StageCodeVersion(CachePolicy):
         return f"{self.stage}:{stage_code_version(self.stage)}"
 
 
+#: Stages whose results depend on the device and rasterizer they computed on.
+GAUSSIAN_STAGES = ("fit", "refine", "render")
+
+
+@dataclass
+class ComputeTarget(CachePolicy):
+    """Adds what a Gaussian stage computes on (``pastel_core.gaussians.model.compute_target``: the resolved
+    device and rasterizer, torch's and gsplat's versions) to the cache key, from the ``device`` and
+    ``backend`` of its configs (the fit's config for the fit and the refinement, the render's for the render;
+    a config without them counts as ``auto``)."""
+
+    def compute_key(self, task_ctx: TaskRunContext, inputs: dict[str, Any],
+                    flow_parameters: dict[str, Any], **kwargs: Any) -> str | None:
+        from pastel_core.fit.config import FitConfig
+        from pastel_core.gaussians.model import compute_target
+        from pastel_core.render.stage import RenderConfig
+
+        configs = [v for v in inputs.values() if isinstance(v, FitConfig | RenderConfig)]
+        fit = next((c for c in configs if isinstance(c, FitConfig)), None)
+        device = fit.device if fit is not None else next((c.device for c in configs), "auto")
+        return compute_target(device, fit.backend if fit is not None else "auto")
+
+
 def stage_cache_policy(stage: str) -> CachePolicy:
     policy: CachePolicy = INPUTS
     for arg in LOCATION_ARGS:
         policy = policy - arg
-    return policy + StageCodeVersion(stage=stage)
+    policy = policy + StageCodeVersion(stage=stage)
+    return policy + ComputeTarget() if stage in GAUSSIAN_STAGES else policy
 
 
 @functools.cache

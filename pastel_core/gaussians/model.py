@@ -30,6 +30,28 @@ def resolve_device(name: str) -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu") if name == "auto" else torch.device(name)
 
 
+def compute_target(device: str, backend: str = "auto") -> str:
+    """What a Gaussian stage computes on, as its cache key holds it: the device type and the rasterizer that
+    ``auto`` resolve to here, and the versions of torch and gsplat. A CPU and a GPU worker sharing one store
+    render the same scene through different kernels, so the literal ``auto`` settings must not make their
+    results interchangeable."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from pastel_core.errors import BackendError
+    from pastel_core.gaussians.rasterize.render import select_backend
+
+    resolved = resolve_device(device)
+    try:
+        raster = select_backend(backend, resolved)
+    except BackendError:
+        raster = backend  # the stage fails with the reason itself
+    try:
+        gsplat = version("gsplat")
+    except PackageNotFoundError:
+        gsplat = "none"
+    return f"{resolved.type}:{raster}:torch={torch.__version__}:gsplat={gsplat}"
+
+
 class GaussianSet(nn.Module):
     def __init__(self, means: Tensor, quats: Tensor, log_scales: Tensor, opacity_logits: Tensor,
                  color_logits: Tensor) -> None:

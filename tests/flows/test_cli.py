@@ -29,12 +29,14 @@ def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
     root, home, work = tiny_cli_run["root"], tiny_cli_run["home"], tiny_cli_run["work"]
     assert "| pastel |" in tiny_cli_run["stdout"]  # the metric table
     assert tiny_cli_run["stdout"].strip().splitlines()[-1] == f"report: {root / 'a' / 'report.html'}"
-    result = pastel("run", tiny_scene, "--out", root / "b", "--preset", "smoke", env_extra=tiny_cli_run["env"],
-                    cwd=root)
+    # OUT/params.yaml holds every parameter: with it and no preset the run repeats, every stage cached
+    result = pastel("run", tiny_scene, "--out", root / "b", "--config", root / "a" / "params.yaml",
+                    env_extra=tiny_cli_run["env"], cwd=root)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "cached" in result.stdout
     report = json.loads((root / "b" / "report.json").read_text())
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
+    assert (root / "b" / "params.yaml").read_text() == (root / "a" / "params.yaml").read_text()
     assert (root / "b" / report["exports"]["transforms"]).is_file()  # written by every run, cached or not
     assert (root / "b" / report["exports"]["colmap"] / "cameras.bin").is_file()
     assert (work / "prefect" / "prefect.db").exists()
@@ -56,9 +58,10 @@ def test_a_copied_store_answers_every_stage_from_its_cache(tiny_scene, tiny_cli_
     store = tmp_path / "elsewhere" / "store"
     shutil.copytree(tiny_cli_run["work"] / "store", store)
     result = pastel("run", tiny_scene, "--out", tmp_path / "out", "--store", store, "--preset", "smoke",
-                    "--no-progress", env_extra=tiny_cli_run["env"], cwd=tiny_cli_run["root"])
+                    "--no-progress", "--json", env_extra=tiny_cli_run["env"], cwd=tiny_cli_run["root"])
     assert result.returncode == 0, result.stderr[-3000:]
     report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert json.loads(result.stdout) == report  # --json: the report alone on stdout
     assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
     assert (tmp_path / "out" / report["exports"]["transforms"]).is_file()
     for record in (store / "prefect" / "cache-keys").iterdir():  # every record now names this store's result

@@ -1,7 +1,6 @@
-"""The CLI's contract with scripts: distinct exit codes, choices refused before any work, ``--json`` on
-stdout, ``--version``, and ``OUT/params.yaml`` that repeats a run from its cache."""
+"""The CLI's contract with scripts: distinct exit codes, choices refused before any work, ``--version``,
+and ``OUT/params.yaml`` (``tests/flows/test_cli.py`` repeats a run from it and checks ``--json``)."""
 
-import json
 from typing import get_args
 
 import pytest
@@ -73,19 +72,11 @@ def test_prior_backend_choices_are_the_registered_backends():
     assert set(get_args(PriorConfig.model_fields["backend"].annotation)) == set(BACKENDS)
 
 
-def test_params_yaml_repeats_the_run_from_its_cache_and_json_is_the_report(tiny_scene, tiny_cli_run):
-    """``--config OUT/params.yaml`` (no preset: the file holds every parameter) finds every stage cached;
-    ``--json`` prints the run's report.json alone on stdout."""
+def test_params_yaml_reads_back_to_the_run_parameters(tiny_cli_run):
+    """``OUT/params.yaml`` holds every parameter: read with no preset, it is the run's (the smoke preset).
+    ``tests/flows/test_cli.py`` repeats the run from it, every stage cached, and checks ``--json``."""
     from pastel_core.jobs.presets import preset_params
     from pastel_core.params import load_params
 
-    run = tiny_cli_run["out"]
-    assert load_params(run / "params.yaml") == preset_params("smoke")
-    root = tiny_cli_run["root"]
-    result = pastel("run", tiny_scene, "--out", root / "again", "--config", run / "params.yaml", "--json",
-                    "--no-progress", env_extra=tiny_cli_run["env"], cwd=root)
-    assert result.returncode == 0, result.stderr[-3000:]
-    report = json.loads(result.stdout)
-    assert report == json.loads((root / "again" / "report.json").read_text())
-    assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
-    assert (root / "again" / "params.yaml").read_text() == (run / "params.yaml").read_text()
+    assert load_params(tiny_cli_run["out"] / "params.yaml") == preset_params("smoke")
+    assert load_params(tiny_cli_run["out"] / "params.yaml") != preset_params("default")

@@ -40,7 +40,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("how", [signal.SIGKILL, pytest.param(signal.SIGTERM, marks=pytest.mark.e2e)])
 def test_a_killed_run_leaves_no_server(tiny_scene, tmp_path, how):
     run = subprocess.Popen([sys.executable, "-m", "flows.cli", "run", str(tiny_scene), "--out", str(tmp_path / "o"),
                             "--work", str(tmp_path / "w"), "--preset", "smoke", "--no-progress"],
@@ -62,7 +62,11 @@ def test_a_killed_run_leaves_no_server(tiny_scene, tmp_path, how):
         while _alive(server) and time.monotonic() < deadline:
             time.sleep(0.2)
         assert not _alive(server), f"server {server} outlived its run ({how.name})"
-        assert watcher is not None and not _alive(watcher)
+        assert watcher is not None
+        deadline = time.monotonic() + 5
+        while _alive(watcher) and time.monotonic() < deadline:  # it exits right after its server
+            time.sleep(0.1)
+        assert not _alive(watcher)
     finally:
         if run.poll() is None:
             run.kill()

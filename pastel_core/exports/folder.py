@@ -89,11 +89,11 @@ def write_novel_view(folder: Path, score: SplitScore, store: ArtifactStore) -> N
     _prune(folder, ".png", names)
     for frame, image in zip(score.frames, predictions, strict=True):
         atomic_write_bytes(folder / f"{frame.item_id}.png", encode_png(np.asarray(image)))
+    arrays = metrics_arrays(score)
     with atomic_open(folder / "metrics_dict.npz") as handle:
-        np.savez(handle, **metrics_arrays(score))
-    keys = list(metrics_arrays(score))[1:]
+        np.savez(handle, **arrays)
     atomic_write_text(folder / "mean_metrics_dict.json",
-                      json.dumps({k: score.mean.get(k) for k in keys}, indent=2) + "\n")
+                      json.dumps({k: score.mean.get(k) for k in arrays if k != "frame_name"}, indent=2) + "\n")
 
 
 def export_results(dest: Path, scene: SceneArtifact, rendered: RenderArtifact, scores: EvaluationArtifact | None,

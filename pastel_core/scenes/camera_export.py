@@ -62,10 +62,10 @@ def _split_cameras(scene: SceneArtifact, store: ArtifactStore) -> _Cameras:
     """(split name, split, cam_from_world [N, 4, 4], K [N, 3, 3]) of every split that has cameras."""
     out = []
     # train first, then the others by name: the same files whatever order the manifest lists them in (a
-    # manifest read back from JSON has its keys sorted)
-    splits = {"train": None} | {name: scene.splits[name] for name in sorted(scene.splits) if name != HOLDOUT}
-    # held-out frames are input frames, with cameras as theirs; the images are written from their own split
-    splits["train"] = rejoin_holdout(scene, store, keys=("cam_from_world", "intrinsics"))
+    # manifest read back from JSON has its keys sorted). Held-out frames are input frames, with cameras as
+    # theirs; the images are written from their own split.
+    splits = {"train": rejoin_holdout(scene, store, keys=("cam_from_world", "intrinsics"))}
+    splits |= {name: scene.splits[name] for name in sorted(scene.splits) if name not in (HOLDOUT, "train")}
     for name, split in splits.items():
         if split.cam_from_world is None or split.intrinsics is None:
             continue

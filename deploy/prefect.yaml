@@ -25,7 +25,9 @@ pull:
 
 definitions:
   env: &env
-    PREFECT_LOGGING_EXTRA_LOGGERS: pastel_core
+    # the UI shows the logs of pastel's progress and library, not only Prefect's own
+    PREFECT_LOGGING_EXTRA_LOGGERS: pastel,pastel_core
+    PREFECT_LOGGING_TO_API_WHEN_MISSING_FLOW: ignore
     PREFECT_SERVER_ANALYTICS_ENABLED: "false"
     DO_NOT_TRACK: "1"
   work_pools:

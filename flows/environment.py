@@ -14,6 +14,10 @@ from pathlib import Path
 
 DEFAULT_WORK_DIR = Path(".pastel")
 
+#: Loggers whose records Prefect sends to its API with the flow or task run they came from (the UI's logs):
+#: ``pastel`` (stage progress, the CLI) and ``pastel_core`` (the library). deploy/prefect.yaml sets the same.
+FORWARDED_LOGGERS = "pastel,pastel_core"
+
 
 def work_dir_from_env(explicit: Path | None = None) -> Path:
     """The work folder pastel owns: ``--work``, else ``$PASTEL_HOME``, else ``./.pastel``."""
@@ -39,13 +43,16 @@ def configure_prefect(work_dir: Path, verbose: bool = False) -> dict[str, str]:
     work_dir = Path(work_dir)
     defaults = {
         "PREFECT_HOME": str(work_dir / "prefect"),
-        # No telemetry, no analytics: zero non-loopback connections (prefect.md sec. 3).
+        # No telemetry, no analytics: zero non-loopback connections.
         "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
         "DO_NOT_TRACK": "1",
         "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
         "PREFECT_LOGGING_LEVEL": "INFO" if verbose else "WARNING",
+        "PREFECT_LOGGING_EXTRA_LOGGERS": FORWARDED_LOGGERS,
+        # pastel logs outside any run too (the CLI, scene generation): those stay local, without a warning.
+        "PREFECT_LOGGING_TO_API_WHEN_MISSING_FLOW": "ignore",
         "PREFECT_RESULTS_LOCAL_STORAGE_PATH": str(work_dir / "store" / "prefect" / "results"),
-        # Fewer SQLite lock stalls of the embedded server (prefect.md sec. 3).
+        # Fewer SQLite lock stalls of the embedded server (its event services hold write locks).
         "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "200",
         "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_READ_BATCH_SIZE": "50",
         "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_BATCH_SIZE": "200",

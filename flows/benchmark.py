@@ -3,7 +3,8 @@
 Runs a dataset with a fixed preset through ``reconstruct_dataset``, then
 compares the dataset means with the previous night's record and with the
 paper's table, flags regressions beyond a tolerance, writes tonight's record
-into the history folder and publishes the comparison as a Markdown artifact.
+into the history folder, publishes the comparison as a Markdown artifact and
+emits one ``pastel.benchmark.regression`` event per regressed metric.
 Its deployment's cron schedule is in ``deploy/prefect.yaml``.
 """
 
@@ -17,6 +18,7 @@ from prefect.artifacts import create_markdown_artifact
 
 import pastel_core
 from flows.dataset import reconstruct_dataset
+from flows.events import emit_regressions
 from flows.runner import publish_page
 from pastel_core.artifacts.jobs import BenchmarkRecord
 from pastel_core.fileio.atomic import atomic_write_text
@@ -64,4 +66,5 @@ def benchmark(
                  artifact_key("benchmark", dataset, preset, "page"))
     for c in record.regressions:
         logger.warning("regression: %s %.4f -> %.4f", c.metric, c.previous, c.current)
+    emit_regressions(record)
     return record

@@ -1,8 +1,9 @@
 """``reconstruct_dataset``: every scene of a dataset root through
 ``reconstruct_scene``, a few at a time, with the heavy stages bounded by a
 Prefect global concurrency limit. A failing scene is reported and the others
-go on; the job ends with a summary (``OUT/summary.json``, ``summary.md`` and
-a table artifact). Running the same job again recomputes only what is
+go on; the job ends Completed with a summary (``OUT/summary.json``, ``summary.md``
+and a table artifact) and one ``pastel.scene.failed`` event per failed scene
+(``flows/events.py``). Running the same job again recomputes only what is
 missing or failed: every completed stage is a cache hit.
 """
 
@@ -20,6 +21,7 @@ from prefect.exceptions import ObjectNotFound
 from prefect.futures import wait
 from prefect.runtime import flow_run
 
+from flows.events import emit_scene_failures
 from flows.reconstruct import reconstruct_scene
 from flows.runner import one_line, publish_page
 from flows.task_runners import task_runner
@@ -132,6 +134,7 @@ def reconstruct_dataset(
     summary = DatasetSummary(root=str(Path(root).resolve()), started_at=started_at, seconds=time.time() - started,
                              scenes=tuple(outcomes), mean_metrics=mean_over_scenes(outcomes))
     _publish(summary, Path(out))
+    emit_scene_failures(summary)  # the run ends Completed with its partial results; automations see these
     return summary
 
 

@@ -58,3 +58,23 @@ def test_regression_is_flagged_and_the_cli_exits_3(two_nights, tiny_scene, tmp_p
                      tmp_path / "work", "--dataset", "dycheck", "--preset", "smoke")
     assert result.returncode == 3, result.stderr[-3000:]
     assert "**REGRESSION**" in result.stdout and "| psnr |" in result.stdout
+
+
+def test_a_regressed_night_is_completed_and_emits_an_event(two_nights, tiny_scene):
+    """The flow itself (not the CLI): the night ends Completed, and its regression is a Prefect event."""
+    from flows.benchmark import benchmark
+    from flows.events import BENCHMARK_REGRESSION
+    from tests.helpers.events import automation, events_of_run, received
+
+    (_, second), work, store = two_nights
+    history = sorted((work / "out" / "history" / "dycheck-smoke").glob("*.json"))
+    doctored = json.loads(history[-1].read_text())
+    doctored["summary"]["mean_metrics"]["psnr"] += 1.0
+    history[-1].write_text(json.dumps(doctored))
+    state = benchmark(root=tiny_scene, out=work / "out", store=store, dataset="dycheck", preset="smoke",
+                      return_state=True)
+    assert state.is_completed() and [c.metric for c in state.result().regressions] == ["psnr"]
+    (event,) = events_of_run(BENCHMARK_REGRESSION, state.state_details.flow_run_id)
+    assert event.payload["metric"] == "psnr" and event.payload["previous_record"] == str(history[-1])
+    assert event.payload["current"] == pytest.approx(event.payload["previous"] - 1.0, abs=1e-6)
+    assert automation("pastel-benchmark-regression").trigger.covers(received(event))

@@ -58,9 +58,8 @@ definitions:
     out: /results/runs/dycheck
     store:
       root: /results/store
-    job:
+    job: &job
       scenes_at_once: 2
-      heavy_at_once: 1
   nightly: &nightly
     root: /data/dycheck
     out: /results/benchmark/dycheck
@@ -69,9 +68,18 @@ definitions:
     dataset: dycheck
     preset: paper
     history: /results/benchmark/history
-    job:
-      scenes_at_once: 2
-      heavy_at_once: 1
+    job: *job
+  # The heavy stages (prior, fit, refine, render) of every flow of one pool take slots of one global
+  # concurrency limit, sized once per pool to its GPUs (deploy/README.md): pastel-heavy for the process pool
+  # (the same limit `pastel run` takes on this server), pastel-heavy-docker for the Docker host. A Kubernetes
+  # pod has GPUs of its own: its job takes a limit private to it (heavy_limit null) with gpu_count slots.
+  docker_job: &docker_job
+    scenes_at_once: 2
+    heavy_limit: pastel-heavy-docker
+  kubernetes_job: &kubernetes_job
+    scenes_at_once: 2
+    heavy_limit: null
+    heavy_at_once: 1
   every_night: &every_night
     - cron: "0 3 * * *"
       timezone: UTC
@@ -94,13 +102,17 @@ deployments:
     description: Every scene of a dataset root in the pastel image on a Docker host (on demand).
     entrypoint: flows/dataset.py:reconstruct_dataset
     tags: [pastel, dataset]
-    parameters: *dataset_job
+    parameters:
+      <<: *dataset_job
+      job: *docker_job
     work_pool: *docker
   - name: dataset-kubernetes
     description: Every scene of a dataset root as a GPU job on Kubernetes (on demand).
     entrypoint: flows/dataset.py:reconstruct_dataset
     tags: [pastel, dataset]
-    parameters: *dataset_job
+    parameters:
+      <<: *dataset_job
+      job: *kubernetes_job
     work_pool: *kubernetes
 
   # Nightly at 03:00 UTC; one run at a time (a slow night never overlaps the next).
@@ -122,7 +134,9 @@ deployments:
     description: Nightly DyCheck benchmark in the pastel image on a Docker host.
     entrypoint: flows/benchmark.py:benchmark
     tags: [pastel, benchmark]
-    parameters: *nightly
+    parameters:
+      <<: *nightly
+      job: *docker_job
     schedules: *every_night
     concurrency_limit: 1
     work_pool: *docker
@@ -130,7 +144,9 @@ deployments:
     description: Nightly DyCheck benchmark as a GPU job on Kubernetes.
     entrypoint: flows/benchmark.py:benchmark
     tags: [pastel, benchmark]
-    parameters: *nightly
+    parameters:
+      <<: *nightly
+      job: *kubernetes_job
     schedules: *every_night
     concurrency_limit: 1
     work_pool: *kubernetes

@@ -86,10 +86,12 @@ def _add_until(p: argparse.ArgumentParser) -> None:
 
 def _add_job(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenes-at-once", type=int, default=2, help="scenes running at the same time (default 2)")
-    p.add_argument("--heavy-at-once", type=int, default=1,
-                   help="heavy stages (prior, fit, refine, render) at once over all scenes: one per GPU (default 1)")
-    p.add_argument("--heavy-limit", default=None,
-                   help="name of a Prefect global concurrency limit shared with other jobs (default: a private one)")
+    p.add_argument("--heavy-at-once", type=int, default=None,
+                   help="slots of the heavy-stage limit (prior, fit, refine, render at once over all scenes and "
+                        "jobs): one per GPU (default: the limit's size, 1 when new)")
+    p.add_argument("--heavy-limit", default="pastel-heavy",
+                   help="the Prefect global concurrency limit the heavy stages share with every pastel job of the "
+                        "same server (default pastel-heavy)")
     p.add_argument("--only", nargs="+", default=[], metavar="SCENE", help="run only these scene names")
     p.add_argument("--runner", default=None, choices=["thread", "process", "dask", "ray"],
                    help="where scenes run (default: threads, or processes with --workers); dask and ray need the "

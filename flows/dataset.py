@@ -1,6 +1,6 @@
 """``reconstruct_dataset``: every scene of a dataset root through
 ``reconstruct_scene``, a few at a time, with the heavy stages bounded by a
-Prefect global concurrency limit. A failing scene is reported and the others
+Prefect global concurrency limit (``flows/limits.py``). A failing scene is reported and the others
 go on; the job ends Completed with a summary (``OUT/summary.json``, ``summary.md``
 and a table artifact) and one ``pastel.scene.failed`` event per failed scene
 (``flows/events.py``). Running the same job again recomputes only what is
@@ -10,18 +10,15 @@ missing or failed: every completed stage is a cache hit.
 import datetime as dt
 import json
 import time
-import uuid
 from pathlib import Path
 
 from prefect import flow, get_run_logger, task
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.cache_policies import NO_CACHE
-from prefect.client.orchestration import get_client
-from prefect.exceptions import ObjectNotFound
 from prefect.futures import wait
-from prefect.runtime import flow_run
 
 from flows.events import emit_scene_failures
+from flows.limits import heavy_limit as heavy_limit_of
 from flows.reconstruct import reconstruct_scene
 from flows.runner import one_line, publish_page
 from flows.task_runners import task_runner
@@ -65,38 +62,6 @@ def _fresh_report(path: Path, since: float) -> RunReport | None:
         return None
 
 
-class _HeavyLimit:
-    """The job's global concurrency limit: a private one (deleted at the end) or a named shared one."""
-
-    def __init__(self, cfg: DatasetJobConfig) -> None:
-        self.private = cfg.heavy_limit is None
-        run_id = str(flow_run.get_id() or uuid.uuid4())
-        self.name = cfg.heavy_limit or f"pastel-heavy-{run_id[:8]}"
-        self.slots = cfg.heavy_at_once
-
-    def __enter__(self) -> str:
-        from prefect.client.schemas.actions import GlobalConcurrencyLimitCreate
-
-        with get_client(sync_client=True) as client:
-            if self.private:
-                client.upsert_global_concurrency_limit_by_name(self.name, self.slots)
-            else:
-                try:
-                    client.read_global_concurrency_limit_by_name(self.name)
-                except ObjectNotFound:
-                    client.create_global_concurrency_limit(
-                        GlobalConcurrencyLimitCreate(name=self.name, limit=self.slots))
-        return self.name
-
-    def __exit__(self, *exc) -> None:
-        if self.private:
-            with get_client(sync_client=True) as client:
-                try:
-                    client.delete_global_concurrency_limit_by_name(self.name)
-                except ObjectNotFound:
-                    pass
-
-
 @flow(name="reconstruct-dataset", flow_run_name="dataset-{root.name}", validate_parameters=True, retries=1,
       retry_delay_seconds=60)
 def reconstruct_dataset(
@@ -111,7 +76,7 @@ def reconstruct_dataset(
     logger.info("dataset %s: %d scenes, %d at once on the %s runner", root, len(scenes), job.scenes_at_once,
                 job.runner)
     named = [s for s in scenes if printable_path(s) == str(s)]  # a non-UTF-8 name cannot reach Prefect's API
-    with _HeavyLimit(job) as limit, task_runner(job) as runner:
+    with heavy_limit_of(job.heavy_limit, job.heavy_at_once) as limit, task_runner(job) as runner:
         futures = {s: runner.submit(scene_job, {"scene": s, "root": Path(root), "out": Path(out) / s.name,
                                                 "store": store, "params": params, "heavy_limit": limit,
                                                 "until": job.until})

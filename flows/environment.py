@@ -18,6 +18,10 @@ DEFAULT_WORK_DIR = Path(".pastel")
 #: ``pastel`` (stage progress, the CLI) and ``pastel_core`` (the library). deploy/prefect.yaml sets the same.
 FORWARDED_LOGGERS = "pastel,pastel_core"
 
+#: The API URL of the local server ``shared_server`` started (set while it runs): a ``PREFECT_API_URL``
+#: equal to it is pastel's own embedded server, not one that other flows share (``flows/limits.py``).
+LOCAL_SERVER_ENV = "PASTEL_LOCAL_API_URL"
+
 
 def work_dir_from_env(explicit: Path | None = None) -> Path:
     """The work folder pastel owns: ``--work``, else ``$PASTEL_HOME``, else ``./.pastel``."""
@@ -110,7 +114,7 @@ def shared_server() -> Iterator[str | None]:
 
     server = WatchedServer()
     server.start()
-    os.environ["PREFECT_API_URL"] = server.api_url
+    os.environ["PREFECT_API_URL"] = os.environ[LOCAL_SERVER_ENV] = server.api_url
     try:
         with temporary_settings({PREFECT_API_URL: server.api_url}):
             yield server.api_url
@@ -121,6 +125,7 @@ def shared_server() -> Iterator[str | None]:
 
         APILogWorker.drain_all(timeout=30)
         os.environ.pop("PREFECT_API_URL", None)
+        os.environ.pop(LOCAL_SERVER_ENV, None)
         server.stop()
         for watchdog in WatchedServer.watchdogs:
             try:

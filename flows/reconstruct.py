@@ -10,11 +10,13 @@ from pathlib import Path
 
 from prefect import flow
 
+from flows.limits import heavy_limit as heavy_limit_of
 from flows.runner import StageRunner, StopAfterStage
 from pastel_core.artifacts.report import RunReport
 from pastel_core.evaluate.holdout import holdout_config
 from pastel_core.fileio.atomic import atomic_write_text
 from pastel_core.fileio.store import StoreSpec
+from pastel_core.jobs.dataset import HEAVY_LIMIT
 from pastel_core.params import ReconstructParams, params_yaml
 from pastel_core.scenes.source import describe_scene
 from pastel_core.stages import STAGES, require_stage
@@ -33,17 +35,24 @@ from tasks.trajectory import trajectory
 @flow(name="reconstruct-scene", flow_run_name="scene-{scene.name}", validate_parameters=True)
 def reconstruct_scene(
     scene: Path, out: Path, store: StoreSpec, params: ReconstructParams = ReconstructParams(),  # noqa: B008
-    heavy_limit: str | None = None, until: str | None = None,
+    heavy_limit: str | None = HEAVY_LIMIT, until: str | None = None,
 ) -> RunReport:
     """Reconstruct one scene; writes ``out/params.yaml`` (every parameter, resolved: ``--config`` repeats the
     run with it), ``out/report.json``, ``out/stages/*.json`` and, once the estimate stage
     has run, the cameras in ``out/exports/`` (after the evaluate stage, the results too).
 
-    ``heavy_limit``: a Prefect global concurrency limit the heavy stages take a slot of (a dataset job's).
+    ``heavy_limit``: the Prefect global concurrency limit the heavy stages take a slot of (``flows/limits.py``:
+    the one every pastel flow of a shared server takes, or a dataset job's).
     ``until``: the last stage to run (one of ``pastel_core.stages.STAGES``); the report covers the stages up
     to it.
     """
-    runner = StageRunner(store, out, heavy_limit, None if require_stage(until) == list(STAGES)[-1] else until)
+    with heavy_limit_of(heavy_limit) as limit:
+        return _reconstruct(scene, out, store, params, limit, until)
+
+
+def _reconstruct(scene: Path, out: Path, store: StoreSpec, params: ReconstructParams, limit: str,
+                 until: str | None) -> RunReport:
+    runner = StageRunner(store, out, limit, None if require_stage(until) == list(STAGES)[-1] else until)
     atomic_write_text(Path(out) / "params.yaml", params_yaml(params))
     source = None
     try:

@@ -128,17 +128,24 @@ def summary_markdown(summary: DatasetSummary) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The global concurrency limit every pastel flow's heavy stages share by default (flows/limits.py).
+HEAVY_LIMIT = "pastel-heavy"
+
+
 class DatasetJobConfig(BaseModel):
     """How a dataset job runs its scenes (what it computes is ``ReconstructParams``)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     scenes_at_once: int = Field(2, ge=1, le=64, description="Scenes whose pipelines run at the same time.")
-    heavy_at_once: int = Field(1, ge=1, le=64, description="Heavy stages (prior, fit, refine, render) running at "
-                                                           "once over all scenes: one per GPU.")
-    heavy_limit: str | None = Field(None, pattern=r"^[A-Za-z0-9:_.-]+$",
-                                    description="Name of a Prefect global concurrency limit shared with other jobs "
-                                                "(e.g. gpu:node1); created with heavy_at_once slots when missing. "
-                                                "None: a private limit for this job.")
+    heavy_at_once: int | None = Field(None, ge=1, le=64,
+                                      description="Slots of the heavy-stage limit (one per GPU): the limit is set to "
+                                                  "this many. None: it keeps its size (1 when this job creates it).")
+    heavy_limit: str | None = Field(HEAVY_LIMIT, pattern=r"^[A-Za-z0-9:_.-]+$",
+                                    description="The Prefect global concurrency limit the heavy stages (prior, fit, "
+                                                "refine, render) take slots of, shared by every pastel flow of one "
+                                                "Prefect server (one per machine or Docker host); created when "
+                                                "missing. None: a limit private to this job (a Kubernetes pod's "
+                                                "own GPUs).")
     only: tuple[str, ...] = Field((), description="Run only these scene names (empty: every scene of the root).")
     runner: Literal["thread", "process", "dask", "ray"] = Field(
         "thread", description="Where scenes run: threads of the flow's process, a local process pool, a Dask "

@@ -9,11 +9,18 @@ input artifacts, then its config, then the ``ArtifactStore``, then
 wrapper of it (``tests/test_stages.py`` checks all of this).
 
 A stage's *code version* is a digest of its explicit ``version`` number and
-the source of every ``pastel_core`` package it uses. Cache keys include it, so
-editing the code behind a stage invalidates that stage's cached results
-(Prefect's ``TASK_SOURCE`` only hashes the thin task wrapper), while unrelated edits keep them.
+the code of every ``pastel_core`` package it uses: each module's syntax tree
+without its docstrings (comments and layout are not in the tree). Cache keys
+include it, so editing the code behind a stage invalidates that stage's
+cached results (Prefect's ``TASK_SOURCE`` only hashes the thin task wrapper),
+while unrelated edits, and edits of documentation alone, keep them.
+
+A config field marked ``NOT_IN_CACHE_KEY`` does not enter its stage's cache
+key (its default does): a setting that changes how a stage computes but not
+what, or a path whose files enter the key by content instead.
 """
 
+import ast
 import functools
 import hashlib
 from collections.abc import Callable
@@ -21,6 +28,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 _CORE_ROOT = Path(__file__).resolve().parent
+
+#: ``Field(..., json_schema_extra=NOT_IN_CACHE_KEY)``: the field's value does not enter its stage's cache key.
+NOT_IN_CACHE_KEY = {"cache_key": False}
 
 #: A stage's progress callback: (steps done, steps in all, the latest loss terms or other figures).
 Progress = Callable[[int, int, dict], None]
@@ -91,5 +101,30 @@ def stage_code_version(stage: str) -> str:
     for entry in info.packages:
         for path in _sources(entry):
             digest.update(str(path.relative_to(_CORE_ROOT)).encode() + b"\0")
-            digest.update(path.read_bytes())
+            digest.update(_code_of_file(path))
     return digest.hexdigest()
+
+
+_PARSED: dict[bytes, bytes] = {}  # sha256 of a source -> sha256 of its code: one parse per distinct source
+
+
+def _code_of_file(path: Path) -> bytes:
+    source = path.read_bytes()
+    raw = hashlib.sha256(source).digest()
+    if raw not in _PARSED:
+        _PARSED[raw] = hashlib.sha256(code_of(source)).digest()
+    return _PARSED[raw]
+
+
+_DOCUMENTED = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
+
+
+def code_of(source: bytes) -> bytes:
+    """A module's code as its cache key sees it: the syntax tree without docstrings (``ast.dump``: no
+    comments, no layout, no line numbers)."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if (isinstance(node, _DOCUMENTED) and node.body and isinstance(node.body[0], ast.Expr)
+                and isinstance(node.body[0].value, ast.Constant) and isinstance(node.body[0].value.value, str)):
+            node.body = node.body[1:] or [ast.Pass()]
+    return ast.dump(tree).encode()

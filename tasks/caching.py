@@ -1,7 +1,10 @@
 """Cache keys that make resuming honest.
 
 A stage's key = its inputs (small manifests carrying content digests, and its
-stage config) + the code version of the ``pastel_core`` packages it runs.
+stage config, less the fields marked ``NOT_IN_CACHE_KEY``) + the code version
+of the ``pastel_core`` packages it runs + the content of the local model files
+its config reads + the versions of the libraries whose results it keeps (and,
+for the Gaussian stages, the device and rasterizer it computes on).
 No ``RUN_ID``: a new run of the same job reuses every completed stage.
 Results and cache records are stored as JSON inside the artifact store, never
 in the user's home directory, or at ``store.results_url`` (an fsspec location
@@ -13,6 +16,7 @@ import functools
 import hashlib
 import json
 from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +25,12 @@ from prefect.cache_policies import INPUTS, CachePolicy
 from prefect.context import TaskRunContext
 from prefect.filesystems import RemoteFileSystem
 from prefect.settings import PREFECT_API_URL
+from pydantic import BaseModel
 
 from pastel_core.fileio.atomic import atomic_write_text
+from pastel_core.fileio.fingerprint import model_files_fingerprint
 from pastel_core.fileio.store import StoreSpec
-from pastel_core.stages import stage_code_version
+from pastel_core.stages import NOT_IN_CACHE_KEY, stage_code_version
 from tasks.retries import RETRY_DELAYS, STAGE_RETRIES, transient_failure
 
 #: Task arguments that say where to write, not what to compute.
@@ -65,11 +71,78 @@ class ComputeTarget(CachePolicy):
         return compute_target(device, fit.backend if fit is not None else "auto")
 
 
+def keyed(value: Any) -> Any:
+    """``value`` as its cache key sees it: a pydantic model with every field marked ``NOT_IN_CACHE_KEY`` set
+    to its default (nested models too); anything else as it is."""
+    if not isinstance(value, BaseModel):
+        return value
+    update = {}
+    for name, field in type(value).model_fields.items():
+        if field.json_schema_extra == NOT_IN_CACHE_KEY:
+            update[name] = field.get_default(call_default_factory=True)
+        elif isinstance(sub := getattr(value, name), BaseModel) and (seen := keyed(sub)) is not sub:
+            update[name] = seen
+    return value.model_copy(update=update) if update else value
+
+
+_ARGUMENTS = functools.reduce(lambda policy, arg: policy - arg, LOCATION_ARGS, INPUTS)
+
+
+@dataclass
+class KeyedInputs(CachePolicy):
+    """Prefect's ``INPUTS`` over the task's arguments but ``LOCATION_ARGS``, each as ``keyed`` sees it."""
+
+    def compute_key(self, task_ctx: TaskRunContext, inputs: dict[str, Any],
+                    flow_parameters: dict[str, Any], **kwargs: Any) -> str | None:
+        return _ARGUMENTS.compute_key(task_ctx, {k: keyed(v) for k, v in inputs.items()}, flow_parameters,
+                                      **kwargs)
+
+
+@dataclass
+class ModelFiles(CachePolicy):
+    """The content of the local model files the task's configs read (their ``model_files()``: weights, model
+    code, LPIPS's weights or their absence), whatever path they lie at; None when they read none."""
+
+    def compute_key(self, task_ctx: TaskRunContext, inputs: dict[str, Any],
+                    flow_parameters: dict[str, Any], **kwargs: Any) -> str | None:
+        files = {f"{arg}.{name}": path for arg, value in sorted(inputs.items()) if hasattr(value, "model_files")
+                 for name, path in value.model_files().items()}
+        return model_files_fingerprint(files) if files else None
+
+
+#: Libraries whose results a stage keeps (distribution names; the first one installed counts).
+STAGE_LIBRARIES: dict[str, tuple[tuple[str, ...], ...]] = {
+    "estimate": (("pycolmap",), ("opencv-python-headless", "opencv-python", "opencv-contrib-python")),
+    "expand": (("open3d-cpu", "open3d"),),
+}
+
+
+def library_versions(stage: str) -> str | None:
+    """``name=version`` of each of the stage's ``STAGE_LIBRARIES`` (``name=none`` when not installed)."""
+    parts = []
+    for names in STAGE_LIBRARIES.get(stage, ()):
+        found = "none"
+        for name in names:
+            try:
+                found = version(name)
+                break
+            except PackageNotFoundError:
+                continue
+        parts.append(f"{names[0]}={found}")
+    return ",".join(parts) or None
+
+
+@dataclass
+class LibraryVersions(CachePolicy):
+    stage: str = ""
+
+    def compute_key(self, task_ctx: TaskRunContext, inputs: dict[str, Any],
+                    flow_parameters: dict[str, Any], **kwargs: Any) -> str | None:
+        return library_versions(self.stage)
+
+
 def stage_cache_policy(stage: str) -> CachePolicy:
-    policy: CachePolicy = INPUTS
-    for arg in LOCATION_ARGS:
-        policy = policy - arg
-    policy = policy + StageCodeVersion(stage=stage)
+    policy = KeyedInputs() + StageCodeVersion(stage=stage) + ModelFiles() + LibraryVersions(stage=stage)
     return policy + ComputeTarget() if stage in GAUSSIAN_STAGES else policy
 
 

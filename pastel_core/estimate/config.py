@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pastel_core.estimate.depth import PlaneSweepConfig
 from pastel_core.estimate.focal import FocalCheckConfig
 from pastel_core.estimate.poses import ColmapConfig
+from pastel_core.stages import NOT_IN_CACHE_KEY
 
 
 class EstimateConfig(BaseModel):
@@ -22,11 +23,15 @@ class EstimateConfig(BaseModel):
         "auto", description="Training depth: the dataset's (auto, when present), a plane sweep over "
                             "neighbouring frames filled with the SfM points, or a learned monocular model "
                             "(depth_model_dir) aligned to the SfM points.")
-    depth_model_dir: Path | None = Field(None, description="Local transformers depth model (save_pretrained "
-                                                           "folder: config.json, model.safetensors).")
+    depth_model_dir: Path | None = Field(None, json_schema_extra=NOT_IN_CACHE_KEY,
+                                         description="Local transformers depth model (save_pretrained folder: "
+                                                     "config.json, model.safetensors); in the cache key by "
+                                                     "content.")
     flow: Literal["dis", "raft"] = Field("dis", description="Optical flow backend of the dynamic masks.")
-    weights_dir: Path | None = Field(None, description="Folder of local model weights for learned backends "
-                                                       "(RAFT: raft_large_C_T_SKHT_V2-ff5fadd5.pth).")
+    weights_dir: Path | None = Field(None, json_schema_extra=NOT_IN_CACHE_KEY,
+                                     description="Folder of local model weights for learned backends (RAFT: "
+                                                 "raft_large_C_T_SKHT_V2-ff5fadd5.pth); the files read are in "
+                                                 "the cache key by content.")
     mask_gaps: tuple[int, ...] = Field((2, 4), description="Frame gaps the masks compare flow over, both ways.")
     mask_tau_px: float = Field(0.5, gt=0, description="Flow residual (px) below which a pixel is static.")
     mask_tau_rel: float = Field(0.05, ge=0, description="... or below this fraction of the camera-motion flow.")
@@ -64,3 +69,14 @@ class EstimateConfig(BaseModel):
     self_check_min_used: float = Field(0.3, ge=0, le=1, description="Fraction of the pixels the residual must be "
                                                                     "measured on (static, consistent flow) for the "
                                                                     "cameras to be trusted.")
+
+    def model_files(self) -> dict[str, Path | None]:
+        """The local model files the stage reads with these settings (their content is in the cache key)."""
+        from pastel_core.estimate.flow import RAFT_CHECKPOINT
+
+        files: dict[str, Path | None] = {}
+        if self.depth == "learned":
+            files["depth_model"] = self.depth_model_dir
+        if self.flow == "raft":
+            files["raft"] = Path(self.weights_dir) / RAFT_CHECKPOINT if self.weights_dir else None
+        return files

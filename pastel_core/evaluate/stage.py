@@ -28,11 +28,18 @@ from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, 
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.errors import StageError
 from pastel_core.evaluate.holdout import resolve_protocol
-from pastel_core.evaluate.lpips import AlexLpips, LpipsUnavailable, load_lpips
+from pastel_core.evaluate.lpips import (
+    AlexLpips,
+    LpipsUnavailable,
+    default_alexnet_path,
+    default_linear_path,
+    load_lpips,
+)
 from pastel_core.evaluate.protocols import DYCHECK_KEYS, Protocol, frame_metrics, get_protocol, mean_metrics
 from pastel_core.evaluate.table import metric_table
 from pastel_core.fileio.images import encode_png
 from pastel_core.fileio.store import ArtifactStore
+from pastel_core.stages import NOT_IN_CACHE_KEY
 
 
 class EvaluateConfig(BaseModel):
@@ -48,10 +55,18 @@ class EvaluateConfig(BaseModel):
     splits: tuple[str, ...] = Field(("val", "beyond", "holdout"),
                                     description="Splits to evaluate, where the scene has them.")
     lpips_alexnet: Path | None = Field(
-        None, description="torchvision alexnet-owt-7be5be79.pth (default: $TORCH_HOME/hub/checkpoints/).")
+        None, json_schema_extra=NOT_IN_CACHE_KEY,
+        description="torchvision alexnet-owt-7be5be79.pth (default: $TORCH_HOME/hub/checkpoints/).")
     lpips_linear: Path | None = Field(
-        None, description="LPIPS v0.1 alex.pth (default: the installed lpips package's file).")
+        None, json_schema_extra=NOT_IN_CACHE_KEY,
+        description="LPIPS v0.1 alex.pth (default: the installed lpips package's file).")
     error_map_max: float = Field(0.25, gt=0, description="Mean absolute RGB error shown as the top of the map.")
+
+    def model_files(self) -> dict[str, Path | None]:
+        """The LPIPS weight files the stage reads, defaults resolved: their content, or that they are missing
+        (LPIPS unavailable), is in the cache key, so installing them later scores LPIPS on the next run."""
+        return {"lpips_alexnet": self.lpips_alexnet or default_alexnet_path(),
+                "lpips_linear": self.lpips_linear or default_linear_path()}
 
 
 def error_map_png(pred: np.ndarray, gt: np.ndarray, vmax: float) -> bytes:

@@ -20,6 +20,7 @@ from pastel_core.expand.points import Frames, StaticCloudStats, auto_voxel_size,
 from pastel_core.expand.warp import SplatPoints, WarpedView, splat_points
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_lossless_video, write_mp4
+from pastel_core.stages import NOT_IN_CACHE_KEY
 
 
 class ExpandConfig(BaseModel):
@@ -33,8 +34,11 @@ class ExpandConfig(BaseModel):
                                      "real far points of sparse regions: 0.7% of demo seed 0's own view).")
     footprint_coverage: float = Field(1.5, gt=0, description="Splat width in units of a point's projected spacing.")
     max_footprint_px: int = Field(3, ge=0, le=8, description="Largest splat half-width in pixels.")
-    chunk_frames: int = Field(16, ge=1, description="Frames merged at once (bounds memory).")
-    preview_fps: float = Field(10.0, gt=0, description="Frame rate of the MP4 previews.")
+    chunk_frames: int = Field(16, ge=1, description="Frames merged at once (bounds memory). Each chunk is "
+                                                    "voxel-averaged before the chunks are, so the cloud "
+                                                    "depends on it: it is in the cache key.")
+    preview_fps: float = Field(10.0, gt=0, json_schema_extra=NOT_IN_CACHE_KEY,
+                               description="Frame rate of the MP4 previews (not in the cache key).")
     merge_static: bool = Field(True, description="Eq. 8: warp the static points of all frames; False: only frame "
                                                  "t_l's own points (Table 4, 'w/o view expansion').")
 

@@ -14,6 +14,7 @@ from pastel_core.fileio.images import write_png
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.panorama.build import PanoramaInputs, build_panorama
 from pastel_core.panorama.omega import OmegaReading
+from pastel_core.stages import NOT_IN_CACHE_KEY
 
 
 class PanoramaConfig(BaseModel):
@@ -34,7 +35,9 @@ class PanoramaConfig(BaseModel):
     omega_min_frames: int = Field(1, ge=1, description="Relax R (R/2, R/4, R/8, 0, none) until this many frames "
                                                        "have a point in Omega_R.")
     use_dataset_up: bool = Field(True, description="Use the dataset's up vector; else estimate it from the cameras.")
-    chunk_points: int = Field(4_000_000, ge=10_000, description="Points processed at once (bounds memory).")
+    chunk_points: int = Field(4_000_000, ge=10_000, json_schema_extra=NOT_IN_CACHE_KEY,
+                              description="Points processed at once (bounds memory; the panorama is the same "
+                                          "bit for bit whatever it is, so it is not in the cache key).")
     median_stride: int = Field(8, ge=1, description="Pixel stride of the subsample the median distance is taken on.")
 
     def for_directions(self, num_directions: int) -> "PanoramaConfig":

@@ -20,6 +20,7 @@ from pastel_core.fileio.images import read_png
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.fileio.video import write_lossless_video, write_mp4
 from pastel_core.prior.base import PanoramaLookup, Prior, PriorInputs, ViewGeometry, make_prior
+from pastel_core.stages import NOT_IN_CACHE_KEY
 
 
 class PriorConfig(BaseModel):
@@ -33,13 +34,25 @@ class PriorConfig(BaseModel):
     inpaint_radius_px: int = Field(3, ge=1, description="OpenCV inpainting radius.")
     temporal_weight: float = Field(0.5, ge=0, lt=1, description="Weight of the previous frame's fill in a hole.")
     panorama_iterations: int = Field(4, ge=1, description="Fixed-point steps of the panorama ray lookup.")
-    preview_fps: float = Field(10.0, gt=0, description="Frame rate of the MP4 previews.")
-    trajectorycrafter_checkout: Path | None = Field(None, description="TrajectoryCrafter code checkout.")
-    trajectorycrafter_base_model: Path | None = Field(None, description="Local CogVideoX-Fun-V1.1-5b-InP folder.")
-    trajectorycrafter_transformer: Path | None = Field(None, description="Local TrajectoryCrafter transformer folder.")
+    preview_fps: float = Field(10.0, gt=0, json_schema_extra=NOT_IN_CACHE_KEY,
+                               description="Frame rate of the MP4 previews (not in the cache key).")
+    # The model folders enter the cache key by content (model_files), not by path.
+    trajectorycrafter_checkout: Path | None = Field(None, json_schema_extra=NOT_IN_CACHE_KEY,
+                                                    description="TrajectoryCrafter code checkout.")
+    trajectorycrafter_base_model: Path | None = Field(None, json_schema_extra=NOT_IN_CACHE_KEY,
+                                                      description="Local CogVideoX-Fun-V1.1-5b-InP folder.")
+    trajectorycrafter_transformer: Path | None = Field(None, json_schema_extra=NOT_IN_CACHE_KEY,
+                                                       description="Local TrajectoryCrafter transformer folder.")
     diffusion_steps: int = Field(50, ge=1, description="TrajectoryCrafter: denoising steps (its default 50).")
     guidance_scale: float = Field(6.0, ge=0, description="TrajectoryCrafter: classifier-free guidance (6.0).")
     seed: int = Field(0, description="Seed of stochastic backends.")
+
+    def model_files(self) -> dict[str, Path | None]:
+        """The local model files the backend reads (their content is in the cache key)."""
+        if self.backend != "trajectorycrafter":
+            return {}
+        return {"checkout": self.trajectorycrafter_checkout, "base_model": self.trajectorycrafter_base_model,
+                "transformer": self.trajectorycrafter_transformer}
 
     def backend_options(self) -> dict:
         if self.backend == "trajectorycrafter":

@@ -5,7 +5,6 @@ what the ingest stage's cache key is built from, so editing, adding or
 removing any file of a scene invalidates its cached ingest.
 """
 
-import hashlib
 import os
 from pathlib import Path
 
@@ -13,12 +12,11 @@ from pastel_core.artifacts.models import SceneKind, SceneSource
 from pastel_core.errors import SceneError
 from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio import kubric, llff
+from pastel_core.fileio.fingerprint import fingerprint_folder
 from pastel_core.fileio.llff import image_files
 from pastel_core.scenes.casual import VIDEO_SUFFIXES
 from pastel_core.scenes.colmap_project import is_colmap_project
 from pastel_core.scenes.transforms import is_transforms_scene
-
-_CHUNK = 1 << 22
 
 
 def detect_kind(root: Path) -> SceneKind:
@@ -50,37 +48,6 @@ def detect_kind(root: Path) -> SceneKind:
                            "splits/, rgb/; Kubric-4D: scn*_p0_v*.json, frames_p0_v*/; NSFF/LLFF: "
                            "poses_bounds.npy, images/; nerfstudio / instant-ngp: transforms.json; a COLMAP project: "
                            "images/, sparse/0/; a video file; or a folder of images)")
-
-
-def fingerprint_folder(root: Path) -> tuple[str, int, int]:
-    """``(sha256, num_files, total_bytes)`` over all regular files under root (or of root itself when it is
-    a file), in sorted relative-path order. Symbolic links to folders are not followed; a link to a file
-    outside ``root`` is a ``SceneError`` (a scene reads only its own files)."""
-    root = Path(root)
-    digest = hashlib.sha256()
-    num_files = total = 0
-    entries: list[str] = []
-    if root.is_file():
-        entries, root = [root.name], root.parent
-    for dirpath, dirnames, filenames in os.walk(root) if not entries else ():
-        dirnames.sort()
-        for name in filenames:
-            entries.append(os.path.relpath(os.path.join(dirpath, name), root))
-    inside = root.resolve()
-    for rel in sorted(entries):
-        path = root / rel
-        if path.is_symlink() and not path.resolve().is_relative_to(inside):
-            raise SceneError(path, f"symbolic link leaves the scene folder (to {path.resolve()})")
-        if not path.is_file():
-            continue
-        size = path.stat().st_size
-        digest.update(rel.encode("utf-8", "surrogateescape") + b"\0" + str(size).encode() + b"\0")
-        with open(path, "rb") as handle:
-            while chunk := handle.read(_CHUNK):
-                digest.update(chunk)
-        num_files += 1
-        total += size
-    return digest.hexdigest(), num_files, total
 
 
 NOT_UTF8 = "the path is not valid UTF-8; rename the folder or file"

@@ -53,6 +53,22 @@ def test_voxels_merge_frames_and_average_colours():
     assert float(cloud.spacing_m[0]) == voxel
 
 
+def test_the_cloud_depends_on_how_many_frames_are_merged_at_once():
+    """Each chunk of frames is voxel-averaged before the chunks are: with frames of unequal static pixel
+    counts, one frame per chunk weighs the frames equally, one chunk weighs the points equally. So
+    ``expand.chunk_frames`` is not a performance-only setting and stays in the stage's cache key."""
+    frames = _frames(num=2)
+    frames.dynamic_mask[1, :, : W // 2] = True  # the second frame has about half the static pixels
+    static = ~frames.dynamic_mask & (frames.depth_m > 0)
+    together, _ = merge_static_cloud(frames, voxel_size_m=10.0, chunk_frames=2, outlier_neighbours=0)
+    apart, _ = merge_static_cloud(frames, voxel_size_m=10.0, chunk_frames=1, outlier_neighbours=0)
+    per_point = frames.rgb[static].astype(np.float64).mean(0)
+    per_frame = np.mean([frames.rgb[t][static[t]].astype(np.float64).mean(0) for t in range(2)], axis=0)
+    np.testing.assert_allclose(together.rgb[0].numpy(), np.round(per_point), atol=1)
+    np.testing.assert_allclose(apart.rgb[0].numpy(), np.round(per_frame), atol=1)
+    assert not torch.allclose(together.points_in_world, apart.points_in_world)
+
+
 def test_moving_points_are_the_masked_pixels_only_and_none_without_a_mask():
     frames = _frames()
     moving = moving_points(frames, 1)

@@ -118,3 +118,12 @@ def test_panorama_frame_is_centred_on_the_view_and_up_is_vertical():
 def test_estimated_up_when_the_dataset_has_none():
     out = build_panorama(panorama_inputs(world_up=None), 32, 32, 0.3, math.radians(30))
     assert float(out.world_up @ UP) > 0.99
+
+
+def test_the_chunk_size_does_not_change_the_panorama_by_a_bit():
+    """``panorama.chunk_points`` only bounds memory: it is out of the stage's cache key."""
+    inp = panorama_inputs(num_frames=6)
+    outs = [build_panorama(inp, 64, 32, 0.3, math.radians(60), chunk_points=c) for c in (200, 700, 100_000)]
+    for other in outs[1:]:
+        for name in ("rgb", "distance_m", "frame_count", "hull_uv", "hull_offsets"):
+            np.testing.assert_array_equal(getattr(outs[0], name), getattr(other, name), err_msg=name)

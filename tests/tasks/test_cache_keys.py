@@ -1,5 +1,7 @@
-"""The Gaussian stages' cache keys tell machines apart: ``device="auto"`` on a CPU worker and on a GPU
-worker are different computations (fused kernels against gsplat), so they get different keys."""
+"""Cache keys tell machines apart and keep what does not change a result out. The Gaussian stages:
+``device="auto"`` on a CPU worker and on a GPU worker are different computations (fused kernels against
+gsplat), so they get different keys; model folders count by content, not path; LPIPS's availability and the
+libraries a stage keeps results of count; settings that only bound memory and documentation edits do not."""
 
 import torch
 
@@ -37,3 +39,73 @@ def test_the_key_names_the_device_the_rasterizer_and_the_versions(monkeypatch):
     light = key("panorama", x=1)
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     assert key("panorama", x=1) == light  # a stage that never touches the GPU: one key everywhere
+
+
+def test_how_a_stage_computes_is_not_in_its_key_and_what_it_computes_is():
+    from pastel_core.expand.stage import ExpandConfig
+    from pastel_core.panorama.stage import PanoramaConfig
+    from pastel_core.prior.stage import PriorConfig
+
+    base = key("panorama", cfg=PanoramaConfig())
+    assert key("panorama", cfg=PanoramaConfig(chunk_points=20_000)) == base  # same panorama bit for bit
+    assert key("panorama", cfg=PanoramaConfig(width_px=512)) != base
+    assert key("expand", cfg=ExpandConfig(preview_fps=24)) == key("expand", cfg=ExpandConfig())
+    assert key("prior", cfg=PriorConfig(preview_fps=24)) == key("prior", cfg=PriorConfig())
+    # chunk_frames changes the merged cloud (tests/expand/test_points.py): it stays in the key
+    assert key("expand", cfg=ExpandConfig(chunk_frames=4)) != key("expand", cfg=ExpandConfig())
+
+
+def test_model_folders_are_keyed_by_content_not_by_path(tmp_path):
+    import shutil
+
+    from pastel_core.estimate.config import EstimateConfig
+
+    model = tmp_path / "depth-model"
+    model.mkdir()
+    (model / "config.json").write_text('{"model_type": "dpt"}')
+    (model / "model.safetensors").write_bytes(b"\x00" * 4096)
+    moved = tmp_path / "elsewhere" / "depth-model"
+    shutil.copytree(model, moved)
+
+    def estimate(folder):
+        return key("estimate", cfg=EstimateConfig(depth="learned", depth_model_dir=folder))
+
+    first = estimate(model)
+    assert estimate(moved) == first  # the same files at another path
+    (moved / "model.safetensors").write_bytes(b"\x01" + b"\x00" * 4095)
+    assert estimate(moved) != first  # other weights
+    assert estimate(tmp_path / "nothing-here") != first
+    assert key("estimate", cfg=EstimateConfig()) == key("estimate", cfg=EstimateConfig(depth_model_dir=model))
+
+
+def test_lpips_availability_is_in_the_evaluate_key(tmp_path):
+    from pastel_core.evaluate.stage import EvaluateConfig
+
+    alexnet, linear = tmp_path / "alexnet.pth", tmp_path / "alex.pth"
+    missing = key("evaluate", cfg=EvaluateConfig(lpips_alexnet=alexnet, lpips_linear=linear))
+    alexnet.write_bytes(b"backbone")
+    linear.write_bytes(b"heads")
+    present = key("evaluate", cfg=EvaluateConfig(lpips_alexnet=alexnet, lpips_linear=linear))
+    assert present != missing  # weights installed since: LPIPS is scored on the next run
+
+
+def test_the_libraries_a_stage_keeps_results_of_are_in_its_key(monkeypatch):
+    import tasks.caching as caching
+
+    estimate, expand = key("estimate", x=1), key("expand", x=1)
+    real = caching.version
+    monkeypatch.setattr(caching, "version", lambda name: "99.0" if name == "pycolmap" else real(name))
+    assert key("estimate", x=1) != estimate and key("expand", x=1) == expand
+    assert caching.library_versions("estimate").startswith("pycolmap=99.0,opencv-python-headless=")
+
+
+def test_documentation_edits_keep_the_code_version_and_code_edits_change_it():
+    from pastel_core.stages import code_of
+
+    original = b'"""A module."""\n\ndef f(x):\n    """Add one."""\n    return x + 1  # the step\n'
+    reworded = b'"""A module, described better."""\n\n\ndef f(x):\n    # one more\n    return x + 1\n'
+    changed = b'"""A module."""\n\ndef f(x):\n    """Add one."""\n    return x + 2  # the step\n'
+    assert code_of(original) == code_of(reworded)
+    assert code_of(original) != code_of(changed)
+    only_a_docstring = b'def f():\n    """Nothing else."""\n'
+    assert code_of(only_a_docstring) == code_of(b"def f():\n    pass\n")

@@ -23,7 +23,7 @@ from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.ablation import ABLATE_GROUPS, ablation_markdown, orderings, paper_row, select_variants
 from pastel_core.jobs.benchmark import params_digest
 from pastel_core.params import ReconstructParams, with_overrides
-from tasks.publish import artifact_key
+from tasks.publish import artifact_key, artifact_scope
 
 
 def _slug(*parts: str) -> str:
@@ -54,7 +54,9 @@ def ablate(
             run_dir = Path(out) / _slug(variant.group, variant.name)
             logger.info("ablation %s / %s: %s", variant.group, variant.name, variant.overrides or "defaults")
             try:
-                report, error = reconstruct_scene(scene=scene, out=run_dir, store=store, params=variant_params), None
+                with artifact_scope(run_dir.name):  # each variant's figures, metrics and report keep their own
+                    report = reconstruct_scene(scene=scene, out=run_dir, store=store, params=variant_params)
+                error = None
             except Exception as exc:  # one failing variant must not stop the table
                 report, error = _report(run_dir), one_line(exc)
                 logger.warning("ablation %s / %s failed: %s", variant.group, variant.name, error)

@@ -13,7 +13,12 @@ import time
 from pathlib import Path
 
 from prefect import flow, get_run_logger, task
-from prefect.artifacts import create_markdown_artifact, create_table_artifact
+from prefect.artifacts import (
+    create_markdown_artifact,
+    create_progress_artifact,
+    create_table_artifact,
+    update_progress_artifact,
+)
 from prefect.cache_policies import NO_CACHE
 from prefect.futures import wait
 
@@ -81,7 +86,7 @@ def reconstruct_dataset(
                                                 "store": store, "params": params, "heavy_limit": limit,
                                                 "until": job.until})
                    for s in named}
-        wait(list(futures.values()))
+        _follow(list(futures.values()), Path(root).name, logger)
     outcomes: list[SceneOutcome] = []
     for scene in scenes:
         if scene not in futures:
@@ -101,6 +106,22 @@ def reconstruct_dataset(
     _publish(summary, Path(out))
     emit_scene_failures(summary)  # the run ends Completed with its partial results; automations see these
     return summary
+
+
+def _follow(futures: list, name: str, logger, every_s: float = 15.0) -> None:
+    """Wait for every scene, with the job's progress in the UI: a progress artifact at the fraction of scenes
+    finished, and a log line whenever more have (polled: every runner's futures can be waited on)."""
+    progress = create_progress_artifact(0.0, key=artifact_key("dataset", name, "progress"),
+                                        description=f"scenes of dataset {name} finished")
+    pending, finished = set(futures), 0
+    if not futures:
+        update_progress_artifact(progress, 100.0)
+    while pending:
+        done, pending = wait(list(pending), timeout=every_s)
+        if done:
+            finished += len(done)
+            update_progress_artifact(progress, 100.0 * finished / len(futures))
+            logger.info("dataset %s: %d of %d scenes finished", name, finished, len(futures))
 
 
 def _publish(summary: DatasetSummary, out: Path) -> None:

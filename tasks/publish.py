@@ -3,7 +3,10 @@ thumbnails (data URIs, so the UI shows them with no file server) and the
 full-size paths."""
 
 import base64
+import contextlib
 import re
+from collections.abc import Iterator
+from contextvars import ContextVar
 
 import cv2
 from prefect.artifacts import create_markdown_artifact
@@ -25,9 +28,23 @@ def _thumbnail_uri(path) -> str:
     return "data:image/jpeg;base64," + base64.b64encode(buf.tobytes()).decode() if ok else ""
 
 
+_SCOPE: ContextVar[tuple[str, ...]] = ContextVar("pastel_artifact_scope", default=())
+
+
+@contextlib.contextmanager
+def artifact_scope(*parts: str) -> Iterator[None]:
+    """Inside, every artifact key ends with ``parts``: runs of one scene that must not replace each other's
+    artifacts (the variants of an ablation) each get their own keys."""
+    token = _SCOPE.set(_SCOPE.get() + parts)
+    try:
+        yield
+    finally:
+        _SCOPE.reset(token)
+
+
 def artifact_key(*parts: str) -> str:
-    """A Prefect artifact key (lowercase letters, digits and dashes) from name parts."""
-    return re.sub(r"[^a-z0-9-]+", "-", "-".join(parts).lower()).strip("-")
+    """A Prefect artifact key (lowercase letters, digits and dashes) from name parts (and the scope's)."""
+    return re.sub(r"[^a-z0-9-]+", "-", "-".join(parts + _SCOPE.get()).lower()).strip("-")
 
 
 def publish_figures(stage: str, scene: str, figures: dict[str, ArtifactRef], store: ArtifactStore) -> None:

@@ -2,6 +2,7 @@
 the paper's rows beside ours."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -52,3 +53,19 @@ def test_variants_share_cached_stages(table):
     # the default row of every sweep is the full model's run, not a second one
     assert rows[("epsilon", "0.3")].run_dir == rows[("components", "Full model")].run_dir
     assert rows[("components", "w/o strategic supervision")].metrics != rows[("components", "Full model")].metrics
+
+
+def test_each_variant_keeps_its_own_artifacts(table):
+    """The variants run one scene: without their own keys each would replace the others' metrics table,
+    figures and report link in the UI."""
+    from prefect import get_client
+    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
+
+    result, _ = table
+    completed = {Path(r.run_dir).name for r in result.rows if r.status is SceneStatus.COMPLETED}
+    assert len(completed) >= 2
+    keys = [f"metrics-{result.scene.lower()}-{name}" for name in sorted(completed)]
+    with get_client(sync_client=True) as client:
+        found = {a.key for a in client.read_artifacts(artifact_filter=ArtifactFilter(
+            key=ArtifactFilterKey(any_=keys)))}
+    assert found == set(keys)

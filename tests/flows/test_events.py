@@ -1,6 +1,7 @@
-"""A dataset job with a failed scene ends Completed, with one ``pastel.scene.failed`` event per failed scene
-(read back from Prefect's API), and a benchmark regression emits ``pastel.benchmark.regression``; the
-automations of deploy/automations.yaml fire on exactly these events, by Prefect's own trigger matching."""
+"""A dataset job with a failed scene ends Completed, with its progress at 100% and one ``pastel.scene.failed``
+event per failed scene (read back from Prefect's API); a benchmark regression emits
+``pastel.benchmark.regression``. The automations of deploy/automations.yaml fire on exactly these events, by
+Prefect's own trigger matching."""
 
 import shutil
 
@@ -9,6 +10,9 @@ from tests.helpers.events import automation, events_of_run, received
 
 
 def test_failed_scenes_leave_a_completed_job_and_one_event_each(tiny_scene, tmp_path, prefect_harness):
+    from prefect import get_client
+    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterFlowRunId, ArtifactFilterKey
+
     from flows.dataset import reconstruct_dataset
     from pastel_core.fileio.store import StoreSpec
     from pastel_core.jobs.dataset import DatasetJobConfig
@@ -23,6 +27,12 @@ def test_failed_scenes_leave_a_completed_job_and_one_event_each(tiny_scene, tmp_
     summary = state.result()
     assert [o.status.value for o in summary.scenes] == ["completed", "failed"]
     assert (tmp_path / "out" / "summary.json").is_file()
+
+    with get_client(sync_client=True) as client:  # the job's progress in the UI: every scene finished
+        (progress,) = client.read_artifacts(artifact_filter=ArtifactFilter(
+            key=ArtifactFilterKey(any_=["dataset-dataset-progress"]),
+            flow_run_id=ArtifactFilterFlowRunId(any_=[state.state_details.flow_run_id])))
+    assert progress.type == "progress" and progress.data == 100.0
 
     (event,) = events_of_run(SCENE_FAILED, state.state_details.flow_run_id)
     assert event.resource.id == "pastel.scene.dataset.b-broken"

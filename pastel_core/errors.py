@@ -4,6 +4,8 @@ Messages show what was found against what was expected and name the file
 involved, so a dataset job can report one clear line per failed scene.
 """
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 
@@ -59,6 +61,18 @@ class SceneError(PastelError):
 
 class StageError(PastelError):
     """A pipeline stage could not produce its output."""
+
+
+@contextlib.contextmanager
+def naming_scene(name: str) -> Iterator[None]:
+    """A ``StageError`` raised inside (by code that does not know the scene) says which scene:
+    ``scene <name>: <cause>``."""
+    try:
+        yield
+    except StageError as err:
+        if str(err).startswith(f"scene {name}:"):
+            raise
+        raise StageError(f"scene {name}: {err}") from err
 
 
 class BackendError(PastelError, RuntimeError):

@@ -18,3 +18,17 @@ def test_round_trip_keeps_type_message_and_fields(error):
     assert type(copy) is type(error)
     assert str(copy) == str(error)
     assert copy.__dict__ == error.__dict__
+
+
+def test_a_stage_error_from_inside_names_its_scene_once():
+    from pastel_core.errors import StageError, naming_scene
+
+    with pytest.raises(StageError, match=r"^scene windmill: no static pixel$"):
+        with naming_scene("windmill"):
+            raise StageError("no static pixel")
+    with pytest.raises(StageError, match=r"^scene windmill: said already$"):
+        with naming_scene("windmill"):
+            raise StageError("scene windmill: said already")
+    with pytest.raises(KeyError):  # not a stage error: as it is
+        with naming_scene("windmill"):
+            raise KeyError("x")

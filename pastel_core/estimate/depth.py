@@ -41,6 +41,8 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.errors import StageError
+
 
 class PlaneSweepConfig(BaseModel):
     """Plane-sweep stereo settings."""
@@ -78,7 +80,8 @@ def depth_range(sparse_z: list[np.ndarray]) -> tuple[float, float]:
     z = np.concatenate([s for s in sparse_z if len(s)]) if any(len(s) for s in sparse_z) else np.zeros(0)
     z = z[z > 0]
     if len(z) < 10:
-        raise ValueError(f"{len(z)} sparse depths: too few to bound the plane sweep")
+        raise StageError(f"structure from motion left {len(z)} points with a positive depth: too few to bound "
+                         "the plane sweep (a clip with more texture or parallax, or a dataset with depth)")
     return float(np.percentile(z, 2) / 1.5), float(np.percentile(z, 98) * 1.5)
 
 
@@ -195,7 +198,8 @@ def multiview_depth(rgb: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
     """
     if sparse is None:
         if near_far is None:
-            raise ValueError("the plane sweep needs sparse points or a near/far range")
+            raise StageError("the plane sweep needs structure-from-motion points or the dataset's near/far "
+                             "bounds, and has neither")
         sparse = [(np.zeros((0, 2)), np.zeros(0))] * len(rgb)
         near, far = near_far
     else:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pastel_core.artifacts.models import FocalVerdict, SceneArtifact
-from pastel_core.errors import StageError
+from pastel_core.errors import StageError, naming_scene
 from pastel_core.estimate.config import EstimateConfig
 from pastel_core.estimate.depth import multiview_depth
 from pastel_core.estimate.flow import make_flow
@@ -170,9 +170,10 @@ def resolve_depth(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStor
         if est.sparse is None and near_far is None:
             raise StageError(f"scene {name}: plane-sweep depth needs the SfM points or the dataset's near/far "
                              "bounds, and it has neither; set estimate.poses='colmap'")
-        depth, confident = multiview_depth(rgb, store.get_array(est.ref(scene, "intrinsics")),
-                                           store.get_array(est.ref(scene, "cam_from_world")), est.sparse,
-                                           cfg.planesweep, progress, near_far=near_far, excluded=held)
+        with naming_scene(name):
+            depth, confident = multiview_depth(rgb, store.get_array(est.ref(scene, "intrinsics")),
+                                               store.get_array(est.ref(scene, "cam_from_world")), est.sparse,
+                                               cfg.planesweep, progress, near_far=near_far, excluded=held)
         unit = "metres" if est.metric else "SfM scene units"
         est.updates["depth_m"] = store.put_array(depth, f"z-depth float32 [N, H, W], {unit}, plane sweep")
         est.estimated["depth"] = f"planesweep ({confident.mean():.0%} confident, rest filled)"

@@ -24,6 +24,7 @@ import torch
 from jaxtyping import Float
 from torch import Tensor
 
+from pastel_core.errors import StageError
 from pastel_core.expand.warp import SplatPoints
 from pastel_core.geometry.camera import backproject_depth
 from pastel_core.geometry.se3 import se3_inverse
@@ -92,7 +93,8 @@ def merge_static_cloud(
             continue
         parts.append(_cloud(xyz, rgb.astype(np.float64) / 255.0, footprint).voxel_down_sample(voxel_size_m))
     if not parts:
-        raise ValueError("no frame has a static pixel with valid depth: nothing to merge")
+        raise StageError("no training frame has a static pixel with valid depth (the dynamic masks mark "
+                         "everything as moving, or the depth is 0): no static cloud to merge")
     cloud = _cloud(*(np.concatenate([np.asarray(getattr(c, a)) for c in parts]) for a in ("points", "colors")),
                    np.concatenate([np.asarray(c.normals)[:, 0] for c in parts]))
     cloud = cloud.voxel_down_sample(voxel_size_m)

@@ -14,7 +14,7 @@ from torch import Tensor
 from pastel_core.artifacts.expand import ExpandArtifact, ExpandStats, WarpedSplit, WarpedTrajectory
 from pastel_core.artifacts.models import MediaType, SceneArtifact, SplitArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
-from pastel_core.errors import StageError
+from pastel_core.errors import StageError, naming_scene
 from pastel_core.expand.cloud import publish_static_cloud
 from pastel_core.expand.points import Frames, StaticCloudStats, auto_voxel_size, merge_static_cloud, moving_points
 from pastel_core.expand.warp import SplatPoints, WarpedView, splat_points
@@ -104,7 +104,8 @@ def expand_stage(scene: SceneArtifact, plan: TrajectoryArtifact, cfg: ExpandConf
                  store: ArtifactStore) -> ExpandArtifact:
     start = time.perf_counter()
     frames = load_frames(scene, store)
-    static, cloud_stats = static_cloud(frames, cfg)
+    with naming_scene(scene.source.name):
+        static, cloud_stats = static_cloud(frames, cfg)
     cloud = publish_static_cloud(static, cloud_stats, store)
     cached = None
     splatted = 0

@@ -57,6 +57,7 @@ import torch
 from jaxtyping import Float
 from torch import Tensor
 
+from pastel_core.errors import StageError
 from pastel_core.geometry.camera import pixel_grid
 from pastel_core.geometry.equirect import pixel_solid_angles
 from pastel_core.geometry.se3 import camera_centers
@@ -141,7 +142,8 @@ def spherical_centre(
         pts = centres[sl, None] + (zs[..., None] * rays) @ world_from_cam_rot[sl].transpose(1, 2)
         samples.append(pts[zs > 0])
     if count == 0:
-        raise ValueError("no valid depth in any frame: cannot place the spherical centre")
+        raise StageError("no training frame has valid depth (every pixel 0 or moving): cannot place the "
+                         "spherical centre")
     centre = total / count
     median = float(torch.cat(samples).sub_(centre).norm(dim=-1).median())
     return centre, median, num_valid

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.models import MediaType, SceneArtifact, Sim3
 from pastel_core.artifacts.panorama import PanoramaArtifact, PanoramaStats, UpSource
-from pastel_core.errors import ConfigError, StageError
+from pastel_core.errors import ConfigError, StageError, naming_scene
 from pastel_core.fileio.images import write_png
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.panorama.build import PanoramaInputs, build_panorama
@@ -65,8 +65,10 @@ def panorama_stage(scene: SceneArtifact, cfg: PanoramaConfig, store: ArtifactSto
         intrinsics=torch.from_numpy(store.get_array(train.intrinsics)),
         world_up=torch.tensor(scene.world_up, dtype=torch.float64) if use_up else None,
     )
-    built = build_panorama(inputs, cfg.width_px, cfg.height_px, cfg.near_fraction, math.radians(cfg.alpha_deg),
-                           cfg.chunk_points, cfg.median_stride, cfg.omega, cfg.omega_min_frames)
+    with naming_scene(scene.source.name):
+        built = build_panorama(inputs, cfg.width_px, cfg.height_px, cfg.near_fraction,
+                               math.radians(cfg.alpha_deg), cfg.chunk_points, cfg.median_stride, cfg.omega,
+                               cfg.omega_min_frames)
     seconds = time.perf_counter() - start
     rot = built.pano_from_world[:3, :3]
     return PanoramaArtifact(

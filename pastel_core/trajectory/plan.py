@@ -43,6 +43,7 @@ import torch
 from jaxtyping import Float
 from torch import Tensor
 
+from pastel_core.errors import StageError
 from pastel_core.geometry.equirect import angles_from_points, directions_from_angles
 from pastel_core.geometry.se3 import camera_centers, interpolate_cam_from_world, look_at, transform_points
 from pastel_core.trajectory.config import SourceSchedule
@@ -91,7 +92,8 @@ def start_frame(hulls: list[np.ndarray], direction_uv: Float[Tensor, "2"], width
         if score > best:
             best_t, best = t, score
     if best_t < 0:
-        raise ValueError("no frame has points in the valid region Omega_R: cannot choose a start camera")
+        raise StageError("no training frame has points in the valid region Omega_R of the panorama: cannot "
+                         "choose a start camera (see panorama.omega and docs/panorama-and-trajectories.md)")
     return best_t
 
 

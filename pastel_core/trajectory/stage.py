@@ -11,6 +11,7 @@ from torch import Tensor
 from pastel_core.artifacts.models import MediaType, SceneArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.trajectory import CoverageReport, TrajectoryArtifact, TrajectoryRecord
+from pastel_core.errors import naming_scene
 from pastel_core.fileio.images import read_png, write_png
 from pastel_core.fileio.store import ArtifactStore
 from pastel_core.geometry.equirect import angles_from_points, uv_from_angles
@@ -126,14 +127,15 @@ def trajectory_stage(scene: SceneArtifact, panorama: PanoramaArtifact, cfg: Traj
                            se3_inverse(geo.pano_from_world), geo.median_distance_m, cfg.coverage_width_px)
     planner = _Planner(cam_from_world, K, train.width, train.height, geo, proxy, cfg)
     start = time.perf_counter()
-    plans = planner.plan(cfg.method)
-    planning_seconds = time.perf_counter() - start
-    coverage, union_new = planner.coverage(plans)
-    baselines = {}
-    if cfg.compare_baselines:
-        for other in TrajectoryMethod:
-            if other is not cfg.method:
-                baselines[other.value] = planner.coverage(planner.plan(other))[0]
+    with naming_scene(scene.source.name):
+        plans = planner.plan(cfg.method)
+        planning_seconds = time.perf_counter() - start
+        coverage, union_new = planner.coverage(plans)
+        baselines = {}
+        if cfg.compare_baselines:
+            for other in TrajectoryMethod:
+                if other is not cfg.method:
+                    baselines[other.value] = planner.coverage(planner.plan(other))[0]
     records = []
     for i, p in enumerate(plans):
         K_steps = K[p.intrinsics_frame].expand(len(p.source_frames), 3, 3).contiguous()

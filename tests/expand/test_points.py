@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from pastel_core.errors import StageError
 from pastel_core.expand.points import Frames, auto_voxel_size, merge_static_cloud, moving_points, thin_cloud
 from pastel_core.expand.warp import SplatPoints, splat_points
 from pastel_core.geometry.camera import intrinsics_matrix
@@ -82,7 +83,7 @@ def test_bad_voxel_and_empty_input_are_refused():
         merge_static_cloud(_frames(), 0.0)
     empty = _frames()
     empty = Frames(empty.rgb, np.zeros_like(empty.depth_m), None, empty.cam_from_world, empty.intrinsics)
-    with pytest.raises(ValueError, match="no frame"):
+    with pytest.raises(StageError, match="no training frame has a static pixel"):
         merge_static_cloud(empty, 0.01)
     assert auto_voxel_size(_frames(), 1.0) == pytest.approx(float(np.median(_frames().depth_m[:, ::8, ::8])) / 20, 0.3)
 

@@ -22,7 +22,7 @@ class Case:
     path_suffix: str  # the error's path ends with this
     match: str  # regex the message must match
     error: type = SceneError
-    estimate: bool = False  # the error comes from the estimate stage
+    through: str = "ingest"  # the stage the error comes from (the stages before it run first)
 
 
 def _first(folder: Path, pattern: str) -> Path:
@@ -48,6 +48,10 @@ def _truncate(path: Path) -> None:
 
 def _crop(path: Path) -> None:
     cv2.imwrite(str(path), cv2.imread(str(path), cv2.IMREAD_UNCHANGED)[:-2])
+
+
+def _fill(path: Path, value: int) -> None:
+    cv2.imwrite(str(path), np.full_like(cv2.imread(str(path), cv2.IMREAD_UNCHANGED), value))
 
 
 def _depth(edit: Callable[[np.ndarray], np.ndarray]) -> Callable[[Path], None]:
@@ -183,10 +187,13 @@ CASES: list[Case] = [
          lambda d: _images([f if i != 2 else f[:-4] for i, f in enumerate(_frames(d))], d.parent / "mixed"),
          "mixed/0002.png", "size"),
     Case("video-static-camera", "dycheck", lambda d: _video([_frames(d)[0]] * 12, d.parent / "static.mp4"), "",
-         "the camera does not move", error=StageError, estimate=True),
+         "the camera does not move", error=StageError, through="estimate"),
     Case("video-textureless", "none",
          lambda d: _video([np.full((120, 160, 3), 128, np.uint8)] * 12, d / "flat.mp4"), "",
-         "no usable correspondence", error=StageError, estimate=True),
+         "no usable correspondence", error=StageError, through="estimate"),
+    # data every file of which is readable, that a later stage cannot use
+    Case("masks-all-moving", "dycheck", _on("mask", lambda d: [_fill(p, 255) for p in d.rglob("*.png")]), "",
+         "no training frame has a static pixel", error=StageError, through="expand"),
     # Kubric-4D and NSFF
     Case("kubric-metadata-malformed", "kubric", lambda d: _file(_first(d, "*_p0_v0.json"), b"[").parent,
          "_p0_v0.json", "malformed JSON"),

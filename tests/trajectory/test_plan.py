@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from pastel_core.errors import StageError
 from pastel_core.geometry.se3 import (
     camera_centers,
     check_rotation,
@@ -58,7 +59,7 @@ def test_start_camera_is_the_frame_reaching_furthest():
     assert start_frame(hulls, torch.tensor([0.0, 1.0], dtype=F64), W, H) == 2
     assert start_frame(hulls, torch.tensor([-1.0, 0.0], dtype=F64), W, H) == 0
     assert start_frame(hulls, torch.tensor([0.0, -1.0], dtype=F64), W, H) == 0
-    with pytest.raises(ValueError, match="Omega_R"):
+    with pytest.raises(StageError, match="Omega_R"):
         start_frame([np.zeros((0, 2), np.int32)], torch.tensor([1.0, 0.0], dtype=F64), W, H)
 
 

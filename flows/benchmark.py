@@ -63,7 +63,7 @@ def benchmark(
     create_markdown_artifact(markdown=markdown, key=artifact_key("benchmark", dataset, preset),
                              description=f"nightly {dataset} benchmark ({preset})")
     publish_page(lambda: write_dataset_report(Path(out), record.summary, record), f"{dataset} benchmark ({preset})",
-                 artifact_key("benchmark", dataset, preset, "page"))
+                 artifact_key("benchmark", dataset, preset, "page"), store.results_url)
     for c in record.regressions:
         logger.warning("regression: %s %.4f -> %.4f", c.metric, c.previous, c.current)
     emit_regressions(record)

@@ -103,7 +103,7 @@ def reconstruct_dataset(
             logger.warning("scene %s failed: %s", scene.name, outcomes[-1].error)
     summary = DatasetSummary(root=str(Path(root).resolve()), started_at=started_at, seconds=time.time() - started,
                              scenes=tuple(outcomes), mean_metrics=mean_over_scenes(outcomes))
-    _publish(summary, Path(out))
+    _publish(summary, Path(out), store.results_url)
     emit_scene_failures(summary)  # the run ends Completed with its partial results; automations see these
     return summary
 
@@ -124,7 +124,7 @@ def _follow(futures: list, name: str, logger, every_s: float = 15.0) -> None:
             logger.info("dataset %s: %d of %d scenes finished", name, finished, len(futures))
 
 
-def _publish(summary: DatasetSummary, out: Path) -> None:
+def _publish(summary: DatasetSummary, out: Path, results_url: str | None) -> None:
     atomic_write_text(out / "summary.json", json.dumps(summary.model_dump(mode="json"), indent=2, sort_keys=True))
     markdown = summary_markdown(summary)
     atomic_write_text(out / "summary.md", markdown)
@@ -135,4 +135,4 @@ def _publish(summary: DatasetSummary, out: Path) -> None:
     create_markdown_artifact(markdown=markdown, key=artifact_key("dataset", name, "report"),
                              description=f"dataset job {summary.root}")
     publish_page(lambda: write_dataset_report(out, summary), f"dataset job {summary.root}",
-                 artifact_key("dataset", name, "page"))
+                 artifact_key("dataset", name, "page"), results_url)

@@ -26,6 +26,7 @@ from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.locks import exclusive
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.jobs.dataset import headline_metrics
+from pastel_core.report.remote import publish_report
 from pastel_core.report.render import slug
 from pastel_core.report.scene import write_scene_report
 from pastel_core.scenes.camera_export import export_cameras
@@ -198,21 +199,32 @@ class StageRunner:
         )
         atomic_write_text(self.out_dir / "report.json",
                           json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))
-        publish_page(lambda: write_scene_report(self.out_dir), f"run report of {scene}", artifact_key("report", scene))
+        publish_page(lambda: write_scene_report(self.out_dir), f"run report of {scene}", artifact_key("report", scene),
+                     self.store_spec.results_url)
         return report
 
 
-def publish_page(write: Callable[[], Path], what: str, key: str) -> Path | None:
-    """Write an HTML report and publish its path as a Prefect link artifact; a report that cannot be
-    written is a warning, never a failed run (``report.json`` and every artifact are already written)."""
+def publish_page(write: Callable[[], Path], what: str, key: str, results_url: str | None = None) -> Path | None:
+    """Write an HTML report and publish it as a Prefect link artifact; a report that cannot be written is a
+    warning, never a failed run (``report.json`` and every artifact are already written).
+
+    The link is the page's ``file://`` path, which opens on this machine only; with remote result storage
+    (``results_url``) the page is published there too and the link is one a browser anywhere opens
+    (``pastel_core.report.remote``)."""
     logger = get_run_logger()
     try:
         path = write()
     except Exception as exc:  # noqa: BLE001  (the page is for people; the run's results stand without it)
         logger.warning("%s: report.html not written: %s", what, one_line(exc))
         return None
-    create_link_artifact(link=path.as_uri(), link_text=path.name, key=key, description=what)
-    logger.info("%s: %s", what, path)
+    link = path.as_uri()
+    if results_url:
+        try:
+            link = publish_report(path, results_url, key)
+        except Exception as exc:  # noqa: BLE001  (the local page stands; its link is the local one)
+            logger.warning("%s: report not published to %s: %s", what, results_url, one_line(exc))
+    create_link_artifact(link=link, link_text=path.name, key=key, description=what)
+    logger.info("%s: %s", what, path if link.startswith("file:") else f"{path} ({link.split('?')[0]})")
     return path
 
 

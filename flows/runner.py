@@ -17,6 +17,7 @@ from prefect.transactions import CommitMode, transaction
 from pydantic import BaseModel
 
 import pastel_core
+from flows.remote_report import publish_report
 from pastel_core.artifacts.evaluate import EvaluationArtifact
 from pastel_core.artifacts.gaussians import RenderArtifact
 from pastel_core.artifacts.models import CameraCheck, SceneArtifact
@@ -26,7 +27,6 @@ from pastel_core.fileio.atomic import atomic_write_bytes, atomic_write_text
 from pastel_core.fileio.locks import exclusive
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.jobs.dataset import headline_metrics
-from pastel_core.report.remote import publish_report
 from pastel_core.report.render import slug
 from pastel_core.report.scene import write_scene_report
 from pastel_core.scenes.camera_export import export_cameras
@@ -210,7 +210,7 @@ def publish_page(write: Callable[[], Path], what: str, key: str, results_url: st
 
     The link is the page's ``file://`` path, which opens on this machine only; with remote result storage
     (``results_url``) the page is published there too and the link is one a browser anywhere opens
-    (``pastel_core.report.remote``)."""
+    (``flows/remote_report.py``)."""
     logger = get_run_logger()
     try:
         path = write()

@@ -26,10 +26,18 @@ def _job_variables(deployment: str, monkeypatch) -> dict:
     return apply_values(entry["work_pool"]["job_variables"], {})
 
 
+class _NoServer:
+    """The API client the preparation may ask for block documents and variables: these templates refer to
+    none, so it is never asked (and no Prefect server is needed)."""
+
+    def __getattr__(self, name: str):
+        raise AssertionError(f"the job template asked Prefect's API ({name})")
+
+
 def _prepared(configuration_cls, template: dict, values: dict):
     from prefect.client.schemas.objects import FlowRun
 
-    configuration = asyncio.run(configuration_cls.from_template_and_values(template, values))
+    configuration = asyncio.run(configuration_cls.from_template_and_values(template, values, client=_NoServer()))
     configuration.prepare_for_flow_run(FlowRun(flow_id=uuid.uuid4(), name="nightly-owl"))
     return configuration
 

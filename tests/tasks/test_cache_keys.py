@@ -3,7 +3,6 @@
 gsplat), so they get different keys; model folders count by content, not path; LPIPS's availability and the
 libraries a stage keeps results of count; settings that only bound memory and documentation edits do not."""
 
-import pytest
 import torch
 
 from pastel_core.fit.config import FitConfig
@@ -112,7 +111,6 @@ def test_documentation_edits_keep_the_code_version_and_code_edits_change_it():
     assert code_of(only_a_docstring) == code_of(b"def f():\n    pass\n")
 
 
-@pytest.mark.e2e  # two real fits and their figures: over a minute on 2 cores
 def test_one_stage_under_two_rasterizers_on_one_store_is_two_computations(tiny_expanded, tmp_path, prefect_harness):
     """The fit on one store with the fused kernels (what ``auto`` is on a CPU) and with the torch reference
     (standing in for gsplat, what ``auto`` is on a GPU): the second is computed, not taken from the first;
@@ -132,8 +130,8 @@ def test_one_stage_under_two_rasterizers_on_one_store_is_two_computations(tiny_e
     def fits() -> list[str]:
         bound = bind_to_store(fit, "fit", store)
         states = [bound(tiny_expanded.scene, tiny_expanded.expanded.static_cloud,
-                        FitConfig(steps=12, densify_from=4, densify_until=8, densify_every=4, device="cpu",
-                                  backend=backend), store, return_state=True)
+                        FitConfig(steps=12, densify_from=4, densify_until=8, densify_every=4, max_gaussians=2000,
+                                  max_dynamic_init=200, device="cpu", backend=backend), store, return_state=True)
                   for backend in ("fused", "torch", "fused")]
         return [state.name for state in states]
 

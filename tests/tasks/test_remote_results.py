@@ -64,7 +64,7 @@ def test_a_report_on_remote_storage_opens_from_anywhere_by_its_link(s3, tmp_path
     HTTP client, without credentials, opens."""
     import urllib.request
 
-    from pastel_core.report.remote import local_references, publish_report
+    from flows.remote_report import local_references, publish_report
 
     page = tmp_path / "run" / "report.html"
     (page.parent / "report_files").mkdir(parents=True)

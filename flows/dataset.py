@@ -108,20 +108,25 @@ def reconstruct_dataset(
     return summary
 
 
-def _follow(futures: list, name: str, logger, every_s: float = 15.0) -> None:
+def _follow(futures: list, name: str, logger, every_s: float = 5.0) -> None:
     """Wait for every scene, with the job's progress in the UI: a progress artifact at the fraction of scenes
-    finished, and a log line whenever more have (polled: every runner's futures can be waited on)."""
+    finished and a log line whenever more have. Polls each scene's state (every runner's futures answer it),
+    then waits for them all without a timeout, which is what gives each future its final state with its
+    result (an interrupted wait leaves a Dask or Ray future with only the API's state, which has none)."""
     progress = create_progress_artifact(0.0, key=artifact_key("dataset", name, "progress"),
                                         description=f"scenes of dataset {name} finished")
-    pending, finished = set(futures), 0
-    if not futures:
-        update_progress_artifact(progress, 100.0)
-    while pending:
-        done, pending = wait(list(pending), timeout=every_s)
-        if done:
-            finished += len(done)
+    finished = 0
+    while finished < len(futures):
+        now = sum(1 for f in futures if f.state.is_final())
+        if now != finished:
+            finished = now
             update_progress_artifact(progress, 100.0 * finished / len(futures))
             logger.info("dataset %s: %d of %d scenes finished", name, finished, len(futures))
+        if finished < len(futures):
+            time.sleep(every_s)
+    if not futures:
+        update_progress_artifact(progress, 100.0)
+    wait(futures)
 
 
 def _publish(summary: DatasetSummary, out: Path, results_url: str | None) -> None:

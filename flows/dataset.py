@@ -111,11 +111,12 @@ def reconstruct_dataset(
 def _follow(futures: list, name: str, logger, every_s: float = 5.0) -> None:
     """Wait for every scene, with the job's progress in the UI: a progress artifact at the fraction of scenes
     finished and a log line whenever more have. Polls each scene's state (every runner's futures answer it),
-    then waits for them all without a timeout, which is what gives each future its final state with its
-    result (an interrupted wait leaves a Dask or Ray future with only the API's state, which has none)."""
+    from a quarter second up to ``every_s`` apart, then waits for them all without a timeout, which is what
+    gives each future its final state with its result (an interrupted wait leaves a Dask or Ray future with
+    only the API's state, which has none)."""
     progress = create_progress_artifact(0.0, key=artifact_key("dataset", name, "progress"),
                                         description=f"scenes of dataset {name} finished")
-    finished = 0
+    finished, pause = 0, 0.25
     while finished < len(futures):
         now = sum(1 for f in futures if f.state.is_final())
         if now != finished:
@@ -123,7 +124,8 @@ def _follow(futures: list, name: str, logger, every_s: float = 5.0) -> None:
             update_progress_artifact(progress, 100.0 * finished / len(futures))
             logger.info("dataset %s: %d of %d scenes finished", name, finished, len(futures))
         if finished < len(futures):
-            time.sleep(every_s)
+            time.sleep(pause)
+            pause = min(2 * pause, every_s)  # a short job is not kept waiting; a long one is polled every few s
     if not futures:
         update_progress_artifact(progress, 100.0)
     wait(futures)

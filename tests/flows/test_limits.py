@@ -11,7 +11,7 @@ import uuid
 import pytest
 
 
-def _two_flows_at_once(name: str, slots: int | None, hold: float = 1.0) -> list[tuple[float, float]]:
+def _two_flows_at_once(name: str, slots: int | None, hold: float = 0.6) -> list[tuple[float, float]]:
     """Two flows started together, each with one heavy stage body that holds its slot ``hold`` seconds;
     returns the bodies' (start, end) times."""
     from prefect import flow

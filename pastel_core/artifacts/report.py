@@ -28,8 +28,9 @@ class StageRecord(BaseModel):
     manifest: str | None = Field(None, description="Path of the stage's manifest JSON, relative to the run folder.")
     code_version: str = Field(description="Digest of the stage's pastel_core code (part of its cache key).")
     error: str | None = Field(None, description="One-line reason when the stage failed.")
-    queued_seconds: float = Field(0.0, ge=0, description="Part of the wall time spent waiting for a concurrency "
-                                                         "slot (heavy stages of a dataset job).")
+    queued_seconds: float = Field(0.0, ge=0, description="Part of the wall time spent waiting for a slot of the "
+                                                         "heavy-stage concurrency limit (prior, fit, refine, "
+                                                         "render).")
     compute_seconds: float = Field(0.0, ge=0, description="Part of the wall time spent in the stage's pastel_core "
                                                           "function (0 for a cache hit); the rest is orchestration.")
     peak_rss_gib: float | None = Field(None, ge=0, description="Peak resident memory (GiB) of the process while the "

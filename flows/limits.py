@@ -55,30 +55,32 @@ def _ensure(client, name: str, slots: int | None) -> int:
     return limit.limit
 
 
+def _resolve(client, name: str | None, slots: int | None) -> tuple[str, bool]:
+    """(the limit a flow's heavy stages take, whether it is private to the flow and to be deleted after)."""
+    if name is not None and on_shared_server():
+        size = _ensure(client, name, slots)
+        log.info("heavy stages take slots of %s (%d at once)", name, size)
+        return name, False
+    if name is not None:
+        try:
+            client.read_global_concurrency_limit_by_name(name)
+            return name, False  # an enclosing flow's private limit
+        except ObjectNotFound:
+            pass
+    private = f"{name or HEAVY_LIMIT}-{uuid.uuid4().hex[:8]}"
+    client.upsert_global_concurrency_limit_by_name(private, slots or 1)
+    return private, True
+
+
 @contextlib.contextmanager
 def heavy_limit(name: str | None, slots: int | None = None) -> Iterator[str]:
     """For the length of a flow: the name of the limit its heavy stages take slots of (module docstring).
     ``name`` None: a limit private to the flow wherever it runs (a Kubernetes pod's own GPUs)."""
     with get_client(sync_client=True) as client:
-        if name is None:
-            pass
-        elif on_shared_server():
-            size = _ensure(client, name, slots)
-            log.info("heavy stages take slots of %s (%d at once)", name, size)
-            yield name
-            return
-        else:
-            try:
-                client.read_global_concurrency_limit_by_name(name)
-                yield name  # an enclosing flow's private limit
-                return
-            except ObjectNotFound:
-                pass
-        private = f"{name or HEAVY_LIMIT}-{uuid.uuid4().hex[:8]}"
-        client.upsert_global_concurrency_limit_by_name(private, slots or 1)
+        limit, private = _resolve(client, name, slots)
     try:
-        yield private
+        yield limit
     finally:
-        with get_client(sync_client=True) as client:
-            with contextlib.suppress(ObjectNotFound):
-                client.delete_global_concurrency_limit_by_name(private)
+        if private:
+            with get_client(sync_client=True) as client, contextlib.suppress(ObjectNotFound):
+                client.delete_global_concurrency_limit_by_name(limit)

@@ -56,8 +56,7 @@ class PriorConfig(BaseModel):
 
     def backend_options(self) -> dict:
         if self.backend == "trajectorycrafter":
-            return {"checkout": self.trajectorycrafter_checkout, "base_model": self.trajectorycrafter_base_model,
-                    "transformer": self.trajectorycrafter_transformer, "steps": self.diffusion_steps,
+            return {**self.model_files(), "steps": self.diffusion_steps,
                     "guidance": self.guidance_scale, "seed": self.seed, "num_reference": self.num_reference,
                     "prompt": self.prompt or ""}
         common = {"radius_px": self.inpaint_radius_px, "temporal_weight": self.temporal_weight}

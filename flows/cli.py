@@ -190,6 +190,11 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p.add_argument("path", type=Path, help="run folder (report.json) or dataset job folder (summary.json)")
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
 
+    p = sub.add_parser("view", help="open a run's 4D viewer (the interactive section of its report.html) in a browser")
+    p.add_argument("path", type=Path, help="run folder (report.html)")
+    p.add_argument("--print", dest="print_only", action="store_true", help="print the page's URL, open nothing")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
+
     p = sub.add_parser("eval", help="score a folder of predicted images (sorted names) against a scene's views")
     p.add_argument("pred_dir", type=Path)
     p.add_argument("scene", type=Path)

@@ -126,7 +126,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not scene.exists():
         generate_scene(scene, args.scene_preset, args.seed, shape=args.scene_shape)
         print(f"generated scene: {scene}")
-    return _run_scene(args, scene, args.out or work / "runs" / scene.name)
+    out = (args.out or work / "runs" / scene.name).resolve()
+    code = _run_scene(args, scene, out)
+    from pastel_core.report.viewer import has_viewer
+
+    if has_viewer(out):
+        print(f"4D viewer: pastel view {out}  (or open {(out / 'report.html').as_uri()}#viewer in a browser)")
+    return code
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:
@@ -242,6 +248,27 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """Open a run's 4D viewer (its report.html) in the default browser; nothing is recomputed."""
+    import webbrowser
+
+    from pastel_core.errors import ArtifactError
+    from pastel_core.report.viewer import has_viewer
+
+    folder = args.path.resolve()
+    page = folder / "report.html"
+    if not page.is_file():
+        raise ArtifactError(page, "is missing: `pastel report RUN` writes it from the run's artifacts")
+    if not has_viewer(folder):
+        raise ArtifactError(page, "has no 4D viewer: the run did not complete its render stage, or the page "
+                                  "predates the viewer (`pastel report RUN` writes it again)")
+    url = f"{page.as_uri()}#viewer"
+    print(f"viewer: {url}")
+    if not args.print_only and not webbrowser.open(url):
+        print("pastel: no browser found here: open the URL above on a machine that has one", file=sys.stderr)
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from pastel_core.evaluate.folder import evaluate_folder
     from pastel_core.evaluate.protocols import get_protocol
@@ -281,4 +308,4 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": cmd_run, "demo": cmd_demo, "dataset": cmd_dataset, "nightly": cmd_nightly,
             "ablate": cmd_ablate, "synth": cmd_synth, "inspect": cmd_inspect, "report": cmd_report,
-            "eval": cmd_eval, "export": cmd_export, "bench": cmd_bench}
+            "eval": cmd_eval, "export": cmd_export, "bench": cmd_bench, "view": cmd_view}

@@ -17,9 +17,9 @@ the normals' first component, which open3d averages per voxel like colours.
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import open3d as o3d
 import torch
 from jaxtyping import Float
 from torch import Tensor
@@ -28,6 +28,9 @@ from pastel_core.errors import StageError
 from pastel_core.expand.warp import SplatPoints
 from pastel_core.geometry.camera import backproject_depth
 from pastel_core.geometry.se3 import se3_inverse
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,9 @@ def moving_points(frames: Frames, t: int, static_too: bool = False) -> SplatPoin
                        torch.from_numpy(footprint.astype(np.float32)))
 
 
-def _cloud(xyz: np.ndarray, rgb01: np.ndarray, footprint_m: np.ndarray) -> o3d.geometry.PointCloud:
+def _cloud(xyz: np.ndarray, rgb01: np.ndarray, footprint_m: np.ndarray) -> "o3d.geometry.PointCloud":
+    import open3d as o3d  # noqa: PLC0415 (0.7 s of imports, which every `pastel` command would pay)
+
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
     cloud.colors = o3d.utility.Vector3dVector(rgb01)
     normals = np.zeros_like(xyz)

@@ -60,12 +60,12 @@ class MediaFolder:
         self.page_dir = Path(page_dir)
         self.name = name
 
-    def _write(self, filename: str, data: bytes) -> str:
+    def write(self, filename: str, data: bytes) -> str:
         atomic_write_bytes(self.page_dir / self.name / filename, data)
         return f"{self.name}/{filename}"
 
     def png(self, filename: str, image: UInt8[np.ndarray, "h w 3"]) -> str:
-        return self._write(filename, encode_png(image))
+        return self.write(filename, encode_png(image))
 
     def mp4(self, filename: str, frames: UInt8[np.ndarray, "l h w 3"], fps: float) -> str:
-        return self._write(filename, encode_mp4(frames, fps))
+        return self.write(filename, encode_mp4(frames, fps))

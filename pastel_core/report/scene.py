@@ -26,6 +26,7 @@ from pastel_core.fileio.video import read_video
 from pastel_core.report.load import RunFolder, load_run
 from pastel_core.report.media import MediaFolder, display_size, for_display, side_by_side
 from pastel_core.report.render import Metric, render_page, slug
+from pastel_core.report.viewer import write_viewer
 
 #: Frames shown of the input video, and validation frames shown per split.
 STRIP_FRAMES = 8
@@ -241,6 +242,7 @@ def write_scene_report(run_dir: Path) -> Path:
     media = MediaFolder(run.root)
     report = run.report
     validation, tables, protocol = _evaluation(run, media)
+    viewer = write_viewer(run, media)
     stages = [{"name": s.name, "status": s.status.value, "seconds": f"{s.seconds:.2f}",
                "compute": f"{s.compute_seconds:.2f}", "queued": f"{s.queued_seconds:.2f}",
                "memory": "" if s.peak_rss_gib is None else f"{s.peak_rss_gib:.2f}",
@@ -252,6 +254,7 @@ def write_scene_report(run_dir: Path) -> Path:
         "input": _input_section(run, media), "panorama": _panorama_section(run),
         "trajectories": _trajectory_section(run, media), "validation": validation, "tables": tables,
         "protocol": protocol, "optimisation": _optimisation_section(run),
+        "viewer": viewer, "viewer_missing": None if viewer else _absent(run, "render"),
         "thumbnail": _thumbnail(run, media), "store_missing": run.store is None,
         "params": json.dumps(report.params, indent=2, sort_keys=True),
     }

@@ -24,49 +24,38 @@ def test_bad_path_is_one_clear_line(tmp_path):
     assert "nope" in result.stderr and "does not exist" in result.stderr
 
 
-def test_run_twice_then_inspect(tiny_scene, tiny_cli_run):
-    """Embedded server, Prefect home under the work folder, nothing in $HOME."""
+def test_run_twice_on_a_copied_store_then_inspect(tiny_scene, tiny_cli_run, tmp_path):
+    """Embedded server, Prefect home under the work folder, nothing in $HOME. The second run repeats the first
+    from its OUT/params.yaml alone (no preset), on the first run's store copied elsewhere (another machine, a
+    renamed volume): every stage is cached, although Prefect's records name their results by the old absolute
+    path. (It keeps the first run's work folder: cache records live in the store, not in Prefect's database,
+    and a migrated database spares the test Prefect's first start.)"""
     root, home, work = tiny_cli_run["root"], tiny_cli_run["home"], tiny_cli_run["work"]
     assert "| pastel |" in tiny_cli_run["stdout"]  # the metric table
     assert tiny_cli_run["stdout"].strip().splitlines()[-1] == f"report: {root / 'a' / 'report.html'}"
-    # OUT/params.yaml holds every parameter: with it and no preset the run repeats, every stage cached
-    result = pastel("run", tiny_scene, "--out", root / "b", "--config", root / "a" / "params.yaml",
-                    env_extra=tiny_cli_run["env"], cwd=root)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "cached" in result.stdout
-    report = json.loads((root / "b" / "report.json").read_text())
-    assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
-    assert (root / "b" / "params.yaml").read_text() == (root / "a" / "params.yaml").read_text()
-    assert (root / "b" / report["exports"]["transforms"]).is_file()  # written by every run, cached or not
-    assert (root / "b" / report["exports"]["colmap"] / "cameras.bin").is_file()
     assert (work / "prefect" / "prefect.db").exists()
     assert (work / "store" / "prefect" / "results").is_dir()
     assert not any(home.iterdir()), sorted(home.rglob("*"))
-    result = pastel("inspect", root / "b", "--json", cwd=root)
+    store, out = tmp_path / "elsewhere" / "store", tmp_path / "b"
+    shutil.copytree(work / "store", store)
+    result = pastel("run", tiny_scene, "--out", out, "--config", root / "a" / "params.yaml", "--store", store,
+                    "--no-progress", "--json", env_extra=tiny_cli_run["env"], cwd=root)
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = json.loads((out / "report.json").read_text())
+    assert json.loads(result.stdout) == report  # --json: the report alone on stdout
+    assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
+    assert (out / "params.yaml").read_text() == (root / "a" / "params.yaml").read_text()
+    assert (out / report["exports"]["transforms"]).is_file()  # written by every run, cached or not
+    assert (out / report["exports"]["colmap"] / "cameras.bin").is_file()
+    for record in (store / "prefect" / "cache-keys").iterdir():  # every record now names this store's result
+        key = json.loads(record.read_text()).get("storage_key")
+        assert key is None or key.startswith(str(store.resolve())), key
+    result = pastel("inspect", out, "--json", cwd=root)
     assert result.returncode == 0, result.stderr
     payload = json.loads(result.stdout)
     assert payload["kind"] == "run"
     assert payload["manifests"]["ingest"]["stats"]["num_train"] > 0
     assert payload["manifests"]["evaluate"]["protocol"] == "dycheck"
-
-
-def test_a_copied_store_answers_every_stage_from_its_cache(tiny_scene, tiny_cli_run, tmp_path):
-    """The session run's store copied elsewhere (another machine, a renamed volume): a run on the copy finds
-    every stage cached, although Prefect's records name their results by the old absolute path. (The run
-    keeps the session run's work folder: cache records live in the store, not in Prefect's database, and a
-    migrated database spares the test Prefect's first start.)"""
-    store = tmp_path / "elsewhere" / "store"
-    shutil.copytree(tiny_cli_run["work"] / "store", store)
-    result = pastel("run", tiny_scene, "--out", tmp_path / "out", "--store", store, "--preset", "smoke",
-                    "--no-progress", "--json", env_extra=tiny_cli_run["env"], cwd=tiny_cli_run["root"])
-    assert result.returncode == 0, result.stderr[-3000:]
-    report = json.loads((tmp_path / "out" / "report.json").read_text())
-    assert json.loads(result.stdout) == report  # --json: the report alone on stdout
-    assert [s["cache_hit"] for s in report["stages"]] == [True] * 10
-    assert (tmp_path / "out" / report["exports"]["transforms"]).is_file()
-    for record in (store / "prefect" / "cache-keys").iterdir():  # every record now names this store's result
-        key = json.loads(record.read_text()).get("storage_key")
-        assert key is None or key.startswith(str(store.resolve())), key
 
 
 def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, tmp_path):

@@ -61,12 +61,14 @@ def parse(path: Path) -> _Page:
 def test_every_link_is_a_file_beside_the_page(tiny_cli_run):
     run = tiny_cli_run["out"]
     page = parse(run / "report.html")
-    assert "script" not in page.tags and "link" not in page.tags  # CSS inline, no code
+    assert "link" not in page.tags  # CSS inline
+    scripts = [src for src in page.links if src.endswith(".js")]  # the 4D viewer: code and data, beside the page
+    assert scripts == ["report_files/viewer-data.js", "report_files/viewer.js"], scripts
     images = [src for src in page.links if src.endswith(".png")]
     assert len(images) >= 8 + 3 + 8, images  # input strip, panorama figures, loss curves, validation
     assert [src for src in page.links if src.endswith(".mp4")]  # the trajectories
     anchors = [link for link in page.links if link.startswith("#")]
-    assert {a[1:] for a in anchors} <= page.ids and len(anchors) == 8  # the navigation bar
+    assert {a[1:] for a in anchors} <= page.ids and len(anchors) == 9  # the navigation bar
     for link in (link for link in page.links if not link.startswith("#")):
         assert "://" not in link and not link.startswith("/"), link
         assert (run / link).is_file(), link
@@ -139,7 +141,9 @@ def test_a_run_that_failed_at_once_still_has_a_page_and_names_escape(tmp_path):
     html = write_scene_report(tmp_path).read_text()
     assert name not in html and "&lt;img src=x onerror=alert(1)&gt;" in html
     assert html.count("Not available: the ingest stage failed: SceneError: /data/x: no rgb/ folder.") == 1
-    assert html.count("did not run: the ingest stage failed: SceneError: /data/x: no rgb/ folder.") == 4
+    # the viewer, panorama, trajectories, validation and optimisation sections
+    assert html.count("did not run: the ingest stage failed: SceneError: /data/x: no rgb/ folder.") == 5
+    assert "<script" not in html  # no viewer without a rendered scene
     assert "No metrics" in html
     assert not [link for link in parse(tmp_path / "report.html").links if not link.startswith("#")]
 

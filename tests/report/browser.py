@@ -101,30 +101,35 @@ def view_page(page_html: Path, screenshot: Path | None = None, width: int = 1280
                     kinds["failed"], kinds["console"] + kinds["exception"])
 
 
-def _inlined(page_html: Path, folder: Path) -> Path:
-    """A copy of the page with the viewer's two scripts inside it (the alternative to files beside it)."""
+def _inlined(page_html: Path) -> Path:
+    """A copy of the page, beside it, with the viewer's two scripts inside it (the alternative to files
+    beside it)."""
     html = page_html.read_text()
     for name in ("viewer-data.js", "viewer.js"):
         code = (page_html.parent / "report_files" / name).read_text()
         html = html.replace(f'<script src="report_files/{name}"></script>', f"<script>{code}</script>")
-    copy = folder / page_html.name
+    copy = page_html.with_name("report-inlined.html")
     copy.write_text(html)
     return copy
+
+
+_RENDERER = """(() => { const gl = document.createElement('canvas').getContext('webgl2');
+    const ext = gl.getExtension('WEBGL_debug_renderer_info');
+    return ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER); })()"""
 
 
 def measure_viewer(run_dir: Path, frames: int = 30) -> dict:
     """The viewer of ``run_dir/report.html``: sizes, time to ready with its data beside the page and inside it,
     whether ``fetch`` of a file beside the page works, and ms per frame at the display size."""
-    import tempfile
-
     page_html = Path(run_dir) / "report.html"
     files = page_html.parent / "report_files"
     out = {"page_bytes": page_html.stat().st_size,
            "data_bytes": (files / "viewer-data.js").stat().st_size,
            "page_and_files_bytes": page_html.stat().st_size + sum(f.stat().st_size for f in files.iterdir())}
     ready = "document.getElementById('viewer').dataset.state === 'ready'"
-    with tempfile.TemporaryDirectory() as tmp, playwright_session() as p:
-        for way, path in (("beside", page_html), ("inside", _inlined(page_html, Path(tmp)))):
+    inlined = _inlined(page_html)
+    with playwright_session() as p:
+        for way, path in (("beside", page_html), ("inside", inlined)):
             times = []
             for _ in range(3):
                 with opened(p, path) as (page, problems):
@@ -132,7 +137,8 @@ def measure_viewer(run_dir: Path, frames: int = 30) -> dict:
                     times.append(page.evaluate("pastelViewer.readyMs"))
                     assert not problems, problems
             out[f"ready_ms_{way}"] = min(times)
-        out["inlined_page_bytes"] = (Path(tmp) / page_html.name).stat().st_size
+        out["inlined_page_bytes"] = inlined.stat().st_size
+        inlined.unlink()
         with opened(p, page_html) as (page, _):
             page.wait_for_function(ready, timeout=60_000)
             out["fetch_beside"] = page.evaluate(
@@ -141,9 +147,7 @@ def measure_viewer(run_dir: Path, frames: int = 30) -> dict:
             out["ms_per_frame"] = page.evaluate(f"pastelViewer.timeFrames({frames})")
             state = page.evaluate("pastelViewer.state()")
             out |= {"display": f"{state['width']}x{state['height']}", "gaussians": page.evaluate("pastelViewer.count"),
-                    "renderer": page.evaluate("""(() => { const gl = document.createElement('canvas').getContext('webgl2');
-                        const ext = gl.getExtension('WEBGL_debug_renderer_info');
-                        return ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER); })()""")}
+                    "renderer": page.evaluate(_RENDERER)}
     return out
 
 

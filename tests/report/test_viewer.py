@@ -166,6 +166,7 @@ def test_time_moves_the_dynamic_object_only(viewer, run):
     assert change.sum() > 0
     moving = binary_dilation(masks[0] | masks[-1], iterations=3)
     inside = change[moving].sum() / change.sum()
+    print(f"change inside the dynamic masks: {inside:.1%} (masks: {moving.mean():.1%} of the image)")
     assert inside > 0.9, inside
 
 
@@ -199,7 +200,8 @@ def test_without_webgl_the_page_shows_still_renders(session, tiny_cli_run):
         found = page.evaluate("""() => ({state: document.getElementById('viewer').dataset.state,
             app: document.getElementById('viewer-app').hidden,
             message: document.getElementById('viewer-message').textContent,
-            stills: [...document.querySelectorAll('#viewer-fallback img')].map(i => i.complete && i.naturalWidth > 0)})""")
+            stills: [...document.querySelectorAll('#viewer-fallback img')].map(
+                i => i.complete && i.naturalWidth > 0)})""")
     assert found["state"] == "no-webgl" and found["app"], found
     assert "no WebGL2" in found["message"] and "\n" not in found["message"].strip()
     assert found["stills"] and all(found["stills"]), found

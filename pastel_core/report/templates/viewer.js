@@ -324,7 +324,7 @@ void main() {
 
   // ---- overlays: input frusta (at most 30) and trajectory paths, in world coordinates ----
   function overlayGeometry() {
-    const pts = [], cols = [], depth = 0.15 * meta.focus_distance;
+    const pts = [], cols = [], depth = 0.08 * meta.focus_distance;
     const frustum = (cam, w, h, colour) => {
       const v = cam.cam_from_world, c = centreOf(v), [fx, fy, cx, cy] = cam.K;
       const corner = (u, vv) => {
@@ -430,7 +430,7 @@ void main() {
   function showState() {
     slider.value = String(Math.round(state.frame));
     const lo = Math.floor(state.frame);
-    label.textContent = `frame ${state.frame.toFixed(state.frame === lo ? 0 : 2)} of 0-${T - 1} (t = ${meta.inputs[lo].time})`
+    label.textContent = `frame ${state.frame.toFixed(state.frame === lo ? 0 : 2)} (0-${T - 1}), t = ${meta.inputs[lo].time}`
       + (state.at ? `, ${state.at}` : "");
   }
   slider.addEventListener("input", () => { stop(); state.frame = Number(slider.value); request(); });

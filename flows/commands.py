@@ -82,6 +82,10 @@ def _print_report(report, out: Path) -> None:
     print(f"report: {out / 'report.json'}")
     if (out / "report.html").is_file():
         print(f"report: {out / 'report.html'}")
+    from pastel_core.report.viewer import has_viewer
+
+    if has_viewer(out):
+        print(f"4D viewer: pastel view {out}  (or open {(out / 'report.html').resolve().as_uri()}#viewer)")
     if report.camera_check is not None and not report.camera_check.trusted:
         print(f"pastel: scene {report.scene}: cameras {report.camera_check.summary}", file=sys.stderr)
 
@@ -126,13 +130,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not scene.exists():
         generate_scene(scene, args.scene_preset, args.seed, shape=args.scene_shape)
         print(f"generated scene: {scene}")
-    out = (args.out or work / "runs" / scene.name).resolve()
-    code = _run_scene(args, scene, out)
-    from pastel_core.report.viewer import has_viewer
-
-    if has_viewer(out):
-        print(f"4D viewer: pastel view {out}  (or open {(out / 'report.html').as_uri()}#viewer in a browser)")
-    return code
+    return _run_scene(args, scene, args.out or work / "runs" / scene.name)
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:

@@ -63,9 +63,12 @@ class RenderArtifact(BaseModel):
     splat_ply: ArtifactRef = Field(description="3DGS PLY of the refined scene at the canonical frame.")
     motion: ArtifactRef = Field(description="NPZ: the whole scene (canonical Gaussians, motion bases, logits).")
     frame_plys: dict[str, ArtifactRef] = Field(description="3DGS PLY of the scene at chosen frames (frame index).")
+    background: ArtifactRef | None = Field(None, description="npy uint8 [h, w, 3]: the inpainted panorama the renders "
+                                                             "show where no Gaussian covers a pixel (None: off).")
     render_fps: float = Field(ge=0, description="Frames per second rendering the evaluation views (no grad).")
     seconds: float = Field(ge=0, description="Wall time of the stage.")
 
     def refs(self) -> list[ArtifactRef]:
         preds = [r for per_split in self.predictions.values() for r in per_split.values()]
-        return preds + list(self.trajectory_videos) + [self.splat_ply, self.motion, *self.frame_plys.values()]
+        return (preds + list(self.trajectory_videos) + [self.splat_ply, self.motion, *self.frame_plys.values()]
+                + ([self.background] if self.background is not None else []))

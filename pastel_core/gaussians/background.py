@@ -43,8 +43,17 @@ class PanoramaBackground:
         small = np.where(weight[..., None] > 0, colour / np.maximum(weight[..., None], 1e-6), 0).astype(np.uint8)
         holes = (weight == 0).astype(np.uint8)
         filled = cv2.inpaint(small, holes, 5, cv2.INPAINT_TELEA) if holes.any() else small
-        return PanoramaBackground(torch.from_numpy(filled).float() / 255.0, panorama.pano_from_world.matrix().float(),
-                                  panorama.median_distance_m)
+        return PanoramaBackground.from_image(panorama, filled)
+
+    @staticmethod
+    def from_image(panorama: PanoramaArtifact, rgb: np.ndarray) -> "PanoramaBackground":
+        """The background of an image ``from_panorama`` made (uint8 [h, w, 3]; the render stage stores it)."""
+        return PanoramaBackground(torch.from_numpy(np.ascontiguousarray(rgb)).float() / 255.0,
+                                  panorama.pano_from_world.matrix().float(), panorama.median_distance_m)
+
+    def uint8(self) -> np.ndarray:
+        """The image as ``from_image`` takes it (exact: its values are a uint8 image / 255)."""
+        return np.round(self.rgb.cpu().numpy() * 255).astype(np.uint8)
 
     def image(self, cam_from_world: Tensor, K: Tensor, width: int, height: int) -> Tensor:
         """[H, W, 3] background of one camera (pixel (i, j) is the ray through (j, i))."""

@@ -124,7 +124,8 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
     canonical = final.bases.canonical_t
     frame_plys = {str(t): splat_ply_at(final, t, store, f"3DGS PLY at frame {t}")
                   for t in export_frame_indices(cfg, final.num_frames)}
-    return RenderArtifact(predictions=predictions, trajectory_videos=tuple(videos),
+    stored = None if background is None else store.put_array(background.uint8(), "render background uint8 [h, w, 3]")
+    return RenderArtifact(predictions=predictions, trajectory_videos=tuple(videos), background=stored,
                           splat_ply=splat_ply_at(final, canonical, store, f"3DGS PLY at canonical frame {canonical}"),
                           motion=save_checkpoint(final, store, "4D Gaussian scene (canonical + motion)"),
                           frame_plys=frame_plys, render_fps=rendered / max(render_seconds, 1e-9),

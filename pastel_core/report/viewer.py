@@ -46,8 +46,6 @@ FORMAT = "pastel-viewer"
 VERSION = 1
 #: Input cameras at which the quantised scene is compared with the stored one (and shown without WebGL).
 COMPARED_FRAMES = 4
-#: Panorama background width in the viewer (the render stage's).
-PANORAMA_WIDTH = 512
 _LOGIT_EPS = 1e-6
 #: The viewer's files in the page's ``report_files/``: its data, and its code (``templates/viewer.js``).
 DATA_FILE, CODE_FILE = "viewer-data.js", "viewer.js"
@@ -220,14 +218,16 @@ def write_viewer(run: RunFolder, media: MediaFolder) -> ViewerData | None:
     arrays = scene4d_arrays(model, train.time_ids)
     extra, panorama_meta = {}, None
     pano = run.manifest("panorama", PanoramaArtifact)
-    background = None
-    if pano is not None and run.store.is_intact(pano.rgb) and run.store.is_intact(pano.frame_count):
-        background = PanoramaBackground.from_panorama(pano, run.store, PANORAMA_WIDTH)
-        extra["panorama_rgb"] = np.round(background.rgb.numpy() * 255).astype(np.uint8)
+    shown = rendered.background is not None and run.store.is_intact(rendered.background)
+    if pano is not None and (shown or (run.store.is_intact(pano.rgb) and run.store.is_intact(pano.frame_count))):
+        # the render stage's own background; for a run that rendered without one (or before the render stage
+        # stored it) it is made here, shown as the run's renders were
+        extra["panorama_rgb"] = (run.array(rendered.background) if shown else
+                                 PanoramaBackground.from_panorama(pano, run.store).uint8())
         panorama_meta = {"pano_from_world": pano.pano_from_world.matrix().double().reshape(16).tolist(),
                          "radius": pano.median_distance_m, "up": list(pano.world_up),
                          "centre": list(pano.centre_in_world),
-                         "on": bool(run.report.params.get("render", {}).get("panorama_background", True))}
+                         "on": shown or bool(run.report.params.get("render", {}).get("panorama_background"))}
     layout, buffer = pack(arrays, extra)
     quantised = scene_from_arrays(dequantise(layout, buffer), model.bases.canonical_t)
     cameras = _cameras(run, scene, run.manifest("trajectory", TrajectoryArtifact))

@@ -73,10 +73,11 @@ def test_metric_scale_is_the_median_ratio():
 def test_stage_with_learned_depth(demo_train, tiny_model, tmp_path):
     frames = export.export_images(demo_train["root"], tmp_path / "frames")
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    scene = ingest_stage(describe_scene(frames), IngestConfig(casual=CasualConfig(max_frames=16)), store)
-    # one round: a second (SfM with its features off the masks) is the same for every depth backend
+    # 8 frames and one round: SfM is what this costs, and a longer clip or a second round (SfM with its features off
+    # the masks) is the same for every depth backend
+    scene = ingest_stage(describe_scene(frames), IngestConfig(casual=CasualConfig(max_frames=8)), store)
     cfg = EstimateConfig(depth="learned", depth_model_dir=tiny_model, mask_rounds=1)
     out = estimate_stage(scene, cfg, HoldoutConfig(), store)
     assert out.estimated["depth"] == "learned (depth-anything-tiny, relative, aligned to SfM)"
     depth = store.get_array(out.splits["train"].depth_m)
-    assert depth.shape == (16, 120, 160) and (depth > 0).all() and not out.metric_scale
+    assert depth.shape == (8, 120, 160) and (depth > 0).all() and not out.metric_scale

@@ -32,7 +32,9 @@ def test_run_twice_on_a_copied_store_then_inspect(tiny_scene, tiny_cli_run, tmp_
     and a migrated database spares the test Prefect's first start.)"""
     root, home, work = tiny_cli_run["root"], tiny_cli_run["home"], tiny_cli_run["work"]
     assert "| pastel |" in tiny_cli_run["stdout"]  # the metric table
-    assert tiny_cli_run["stdout"].strip().splitlines()[-1] == f"report: {root / 'a' / 'report.html'}"
+    page = root / "a" / "report.html"
+    assert tiny_cli_run["stdout"].strip().splitlines()[-2:] == [
+        f"report: {page}", f"4D viewer: pastel view {root / 'a'}  (or open {page.resolve().as_uri()}#viewer)"]
     assert (work / "prefect" / "prefect.db").exists()
     assert (work / "store" / "prefect" / "results").is_dir()
     assert not any(home.iterdir()), sorted(home.rglob("*"))
@@ -58,10 +60,14 @@ def test_run_twice_on_a_copied_store_then_inspect(tiny_scene, tiny_cli_run, tmp_
     assert payload["manifests"]["evaluate"]["protocol"] == "dycheck"
 
 
-def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, tmp_path):
-    result = pastel("run", "--help")
-    assert result.returncode == 0
-    assert "refine.unreliable_ssim=0.3" in result.stdout and "epsilon: SSIM below this is unreliable" in result.stdout
+def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, tmp_path, capsys):
+    from flows.cli import main
+
+    with pytest.raises(SystemExit) as done:  # argparse's help, in this process
+        main(["run", "--help"])
+    out = capsys.readouterr().out
+    assert done.value.code == 0
+    assert "refine.unreliable_ssim=0.3" in out and "epsilon: SSIM below this is unreliable" in out
     result = pastel("run", tiny_scene, "--out", tmp_path / "o", "--work", tmp_path / "w", "--set", "refine.nope=1")
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0, result.stderr

@@ -39,12 +39,16 @@ def test_a_scene_failure_shows_its_cause(monkeypatch, capsys):
 
 
 def test_help_documents_the_codes_and_version_prints(capsys):
-    result = pastel("--help")
-    assert result.returncode == 0
+    """In this process (argparse exits): the subprocess tests below and in test_cli.py run the real command."""
+    with pytest.raises(SystemExit) as done:
+        cli.main(["--help"])
+    out = capsys.readouterr().out
+    assert done.value.code == 0
     for line in ("0    success", "1    a scene failed", "2    a usage", "3    pastel nightly", "4    an internal"):
-        assert line in result.stdout, line
-    result = pastel("--version")
-    assert result.returncode == 0 and result.stdout.strip() == "pastel 0.1.0"
+        assert line in out, line
+    with pytest.raises(SystemExit) as done:
+        cli.main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.strip() == "pastel 0.1.0"
 
 
 @pytest.mark.parametrize(("assignment", "choices"), [

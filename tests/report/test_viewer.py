@@ -141,6 +141,8 @@ def test_the_panorama_background_is_the_render_stages(viewer, run):
     page.evaluate(f"pastelViewer.goTo({away.reshape(-1).tolist()}, {meta['inputs'][0]['K']}, {train.width}, "
                   f"{train.height}, 0)")
     background = PanoramaBackground.from_panorama(folder.manifest("panorama", PanoramaArtifact), folder.store)
+    stored = folder.array(folder.manifest("render", RenderArtifact).background)
+    assert np.array_equal(stored, background.uint8())  # the render stage stored what it composited over
     want = np.round(background.image(away, K, train.width, train.height).numpy() * 255).astype(np.uint8)
     got = _canvas(page)
     with torch.no_grad():
@@ -160,7 +162,9 @@ def test_time_moves_the_dynamic_object_only(viewer, run):
     camera = train.num_frames // 2
     images = []
     for frame in (0, train.num_frames - 1):
-        page.evaluate(f"pastelViewer.input({camera}); pastelViewer.setFrame({frame})")
+        page.evaluate(f"pastelViewer.input({camera})")
+        page.locator("#viewer-time").fill(str(frame))  # the slider, as a reader moves it
+        assert page.evaluate("pastelViewer.state().frame") == frame
         images.append(_canvas(page).astype(np.float64))
     change = np.abs(images[0] - images[1]).sum(-1)
     assert change.sum() > 0

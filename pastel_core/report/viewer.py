@@ -2,8 +2,9 @@
 
 ``report_files/viewer-data.js`` sets ``window.PASTEL_VIEWER = {meta, buffer}``: ``meta`` is JSON (the
 cameras, trajectories, panorama and the layout of ``buffer``), ``buffer`` the base64 of one
-little-endian binary of named sections (``meta.sections``: offset, dtype, shape). ``viewer.js`` (the
-renderer, WebGL2) decodes it exactly as :func:`dequantise` does, and a browser test compares the two.
+little-endian binary of named sections (``meta.sections``: offset, dtype, shape). ``viewer-scene.js``
+decodes it exactly as :func:`dequantise` does (a browser test compares the two) and moves the Gaussians;
+``viewer.js`` draws them (WebGL2).
 A script beside the page, not ``fetch``: browsers refuse ``fetch`` of ``file://`` URLs, and a script
 file keeps ``report.html`` small (``docs/reports.md`` has both measured).
 
@@ -47,8 +48,9 @@ VERSION = 1
 #: Input cameras at which the quantised scene is compared with the stored one (and shown without WebGL).
 COMPARED_FRAMES = 4
 _LOGIT_EPS = 1e-6
-#: The viewer's files in the page's ``report_files/``: its data, and its code (``templates/viewer.js``).
-DATA_FILE, CODE_FILE = "viewer-data.js", "viewer.js"
+#: The viewer's files in the page's ``report_files/``: its data, and its code (from ``templates/``: decoding and
+#: motion, then drawing and controls), in the order the page loads them.
+DATA_FILE, CODE_FILES = "viewer-data.js", ("viewer-scene.js", "viewer.js")
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class ViewerData:
     """What ``write_viewer`` wrote: the data script, and the stills and figures the page shows."""
 
     script: str  # path of viewer-data.js relative to the page
-    code: str  # path of viewer.js
+    code: tuple[str, ...]  # paths of the code's scripts
     stills: list[tuple[str, str]]  # (src, caption): the scene rendered at input cameras, for browsers without WebGL
     quantisation_psnr: float  # dB, mean over the compared frames
     num_gaussians: int
@@ -139,7 +141,7 @@ def has_viewer(run_dir: Path) -> bool:
     page = Path(run_dir) / "report.html"
     html = page.read_text(encoding="utf-8") if page.is_file() else ""
     return all(f'src="report_files/{name}"' in html and (page.parent / "report_files" / name).is_file()
-               for name in (DATA_FILE, CODE_FILE))
+               for name in (DATA_FILE, *CODE_FILES))
 
 
 def _logit(p: np.ndarray) -> torch.Tensor:
@@ -255,7 +257,7 @@ def write_viewer(run: RunFolder, media: MediaFolder) -> ViewerData | None:
     script = ("window.PASTEL_VIEWER = {\"meta\": " + json.dumps(meta, separators=(",", ":"))
               + ", \"buffer\": \"" + base64.b64encode(buffer).decode("ascii") + "\"};\n")
     src = media.write(DATA_FILE, script.encode("ascii"))
-    code = media.write(CODE_FILE, (TEMPLATES / CODE_FILE).read_bytes())
+    code = tuple(media.write(name, (TEMPLATES / name).read_bytes()) for name in CODE_FILES)
     return ViewerData(script=src, code=code, stills=stills, quantisation_psnr=mean_psnr,
                       num_gaussians=meta["counts"]["static"] + meta["counts"]["dynamic"],
                       data_bytes=len(script))

@@ -102,10 +102,10 @@ def view_page(page_html: Path, screenshot: Path | None = None, width: int = 1280
 
 
 def _inlined(page_html: Path) -> Path:
-    """A copy of the page, beside it, with the viewer's two scripts inside it (the alternative to files
+    """A copy of the page, beside it, with the viewer's scripts inside it (the alternative to files
     beside it)."""
     html = page_html.read_text()
-    for name in ("viewer-data.js", "viewer.js"):
+    for name in ("viewer-data.js", "viewer-scene.js", "viewer.js"):
         code = (page_html.parent / "report_files" / name).read_text()
         html = html.replace(f'<script src="report_files/{name}"></script>', f"<script>{code}</script>")
     copy = page_html.with_name("report-inlined.html")

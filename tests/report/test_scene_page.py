@@ -63,7 +63,7 @@ def test_every_link_is_a_file_beside_the_page(tiny_cli_run):
     page = parse(run / "report.html")
     assert "link" not in page.tags  # CSS inline
     scripts = [src for src in page.links if src.endswith(".js")]  # the 4D viewer: code and data, beside the page
-    assert scripts == ["report_files/viewer-data.js", "report_files/viewer.js"], scripts
+    assert scripts == ["report_files/viewer-data.js", "report_files/viewer-scene.js", "report_files/viewer.js"]
     images = [src for src in page.links if src.endswith(".png")]
     assert len(images) >= 8 + 3 + 8, images  # input strip, panorama figures, loss curves, validation
     assert [src for src in page.links if src.endswith(".mp4")]  # the trajectories

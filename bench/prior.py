@@ -19,7 +19,7 @@ from pastel_core.expand.stage import ExpandConfig, load_frames, static_cloud, wa
 from pastel_core.fileio.store import ArtifactStore, StoreSpec
 from pastel_core.panorama.stage import PanoramaConfig, panorama_stage
 from pastel_core.prior.base import make_prior
-from pastel_core.prior.stage import PriorConfig, fill_split, panorama_lookup, reference_frames
+from pastel_core.prior.stage import PriorConfig, fill_split, panorama_lookup
 from pastel_core.scenes.source import describe_scene
 from pastel_core.scenes.stage import IngestConfig, ingest_stage
 
@@ -49,8 +49,8 @@ def prior_psnr_beyond(scene: Path, store: ArtifactStore) -> dict:
               "unseen_invisible_fraction": float((unseen & ~valid).mean())}
     for name in BACKENDS:
         cfg = PriorConfig(backend=name)
-        filled_ref = fill_split(make_prior(name, **cfg.backend_options()), beyond, warped,
-                                reference_frames(art, cfg, store), lookup, cfg, store)
+        filled_ref = fill_split(make_prior(name, **cfg.backend_options()), beyond, art.splits["train"], warped,
+                                lookup, cfg, store)
         refined = store.get_array(filled_ref).astype(np.float32) / 255.0
         result[name] = {"psnr_invisible": _psnr(refined[~valid], gt[~valid]),
                         "psnr_unseen_invisible": _psnr(refined[unseen & ~valid], gt[unseen & ~valid]),

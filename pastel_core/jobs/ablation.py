@@ -13,7 +13,7 @@ from pastel_core.artifacts.jobs import AblationRow, Metrics, SceneStatus
 from pastel_core.errors import ConfigError
 from pastel_core.evaluate.table import format_metric
 from pastel_core.jobs.dataset import LOWER_IS_BETTER
-from pastel_core.jobs.paper import ABLATION
+from pastel_core.jobs.paper import ABLATION, SUSPECT
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,9 @@ def orderings(rows: list[AblationRow], keys: tuple[str, ...] = ("psnr", "beyond_
         for row in members:
             if row is default:
                 continue
+            if (group, row.variant) in SUSPECT:
+                out.append(f"[{group}] {default.variant} > {row.variant}: not checked: {SUSPECT[group, row.variant]}")
+                continue
             paper_d, paper_r = default.paper.get("psnr"), row.paper.get("psnr")
             if paper_d is None or paper_r is None:
                 continue
@@ -124,10 +127,14 @@ def ablation_markdown(scene: str, rows: list[AblationRow]) -> str:
                 cells = [f"failed: {r.error}"] + [""] * (len(header) - 2)
             else:
                 cells = [format_metric(r.metrics.get(k), k) for k, _ in COLUMNS]
-                cells += [format_metric(r.paper.get(k), k) for k in ("psnr", "ssim", "lpips")]
+                flag = " (?)" if (group, r.variant) in SUSPECT and r.paper else ""
+                cells += [format_metric(r.paper.get(k), k) + flag for k in ("psnr", "ssim", "lpips")]
                 cells += [", ".join(r.reran) or "nothing (all cached)"]
             lines.append("| " + " | ".join([r.variant] + cells) + " |")
-        lines.append("")
+        lines += ["", *[f"(?) {variant}: {SUSPECT[group, variant]}." for variant in
+                        dict.fromkeys(r.variant for r in rows if r.group == group) if (group, variant) in SUSPECT]]
+        if lines[-1]:
+            lines.append("")
     return "\n".join(lines)
 
 

@@ -47,3 +47,10 @@ ABLATION: dict[tuple[str, str], Metrics] = {
     ("pose noise", "5 deg"): _row(17.17, 0.505, 0.412),
     ("pose noise", "20 deg"): _row(14.63, 0.395, 0.545),
 }
+
+#: Published rows that look wrong, and why: the ablation tables show them flagged, and the ordering checks leave
+#: them out (``tests/jobs/test_ablation.py`` checks each reason against the rows).
+SUSPECT: dict[tuple[str, str], str] = {
+    ("depth noise", "1%"): "the paper's row repeats its epsilon = 0.1 row exactly (18.29, 0.569, 0.350): "
+                           "probably a copy error in the supplementary table",
+}

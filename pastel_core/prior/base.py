@@ -4,7 +4,8 @@ filled video out, at the same size (the paper calls it refined; pastel keeps
 
 Backends are looked up by name and imported lazily (``make_prior``); none of
 them ever downloads anything. Inputs follow the paper's storage: values in
-[0, 1] and -1 where the warp left a hole.
+[0, 1] and -1 where the warp left a hole, with the input frame each of its
+frames shows (its source frame t_l), as stored.
 """
 
 import importlib
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from jaxtyping import Bool, Float
+from jaxtyping import Bool, Float, UInt8
 
 from pastel_core.geometry.conventions import INVALID_PIXEL
 
@@ -40,7 +41,7 @@ class ViewGeometry:
 class PriorInputs:
     warped: Float[np.ndarray, "T H W 3"]  # [0, 1]; -1 where invalid
     valid: Bool[np.ndarray, "T H W"]
-    reference: Float[np.ndarray, "R H W 3"]  # input frames, [0, 1]
+    sources: UInt8[np.ndarray, "T H W 3"]  # the input frame each frame shows (uint8, as stored)
     prompt: str | None = None
     geometry: ViewGeometry | None = None
 
@@ -48,6 +49,9 @@ class PriorInputs:
         if self.warped.shape[:3] != self.valid.shape or self.warped.shape[-1] != 3:
             raise ValueError(f"warped {self.warped.shape} and valid {self.valid.shape} disagree: "
                              "expected [T, H, W, 3] and [T, H, W]")
+        if self.sources.shape != self.warped.shape or self.sources.dtype != np.uint8:
+            raise ValueError(f"sources {self.sources.shape} {self.sources.dtype}: expected uint8 "
+                             f"{self.warped.shape}, the input frame of each warped frame")
         if not np.all(self.warped[~self.valid] == INVALID_PIXEL):
             raise ValueError("invalid pixels of the warped video must be -1 (the paper's storage)")
 

@@ -2,6 +2,7 @@
 runs are ``pastel bench ...``)."""
 
 import numpy as np
+import pytest
 
 from bench.coverage import scene_coverage
 from bench.panorama import bench_panorama
@@ -19,6 +20,7 @@ def test_bench_synth_reports_each_preset():
     assert row["meets_target"] is None  # tiny has no target
 
 
+@pytest.mark.e2e  # a whole benchmark, its build and its kernels timed: 6-20 s on 2 cores
 def test_bench_panorama_on_the_tiny_scene(tiny_scene):
     out = bench_panorama(tiny_scene, repeats=1)
     depth = np.stack([load_depth(tiny_scene, 1, item) for item in split_names(tiny_scene, "train")])
@@ -46,6 +48,7 @@ def test_bench_prior_on_the_tiny_scene(tiny_scene):
         assert row[name]["psnr_full"] > row[name]["psnr_invisible"], row
 
 
+@pytest.mark.e2e  # the machine's sgemm reference and every backend, compiled and timed: 8-55 s on 2 cores
 def test_bench_raster_on_a_small_case():
     out = bench_raster(cases=[(32, 24, 200)], repeats=1, peak_memory=False)
     (row,) = out["rows"]
@@ -55,6 +58,7 @@ def test_bench_raster_on_a_small_case():
     assert out["targets_met"] == {}  # targets are judged on their own cases only
 
 
+@pytest.mark.e2e  # SfM, depth and masks of the tiny scene, each against the truth: 8 s on 2 cores
 def test_bench_estimate_on_the_tiny_scene(tiny_scene):
     from bench.estimate import bench_estimate
 

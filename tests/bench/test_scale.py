@@ -15,6 +15,7 @@ from tasks.slots import peak_rss_bytes, stage_body, stage_times
 FIT = FitConfig(steps=24, densify_from=8, densify_every=8, densify_until=20)
 
 
+@pytest.mark.e2e  # three fits of the tiny scene, one of them profiled: 21 s on 2 cores
 def test_the_step_profile_splits_the_real_loop_and_changes_nothing(tiny_expanded):
     scene, cloud, store = tiny_expanded.scene, tiny_expanded.expanded.static_cloud, tiny_expanded.store
     plain = fit_stage(scene, cloud, FIT, store)

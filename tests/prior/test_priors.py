@@ -25,19 +25,32 @@ def _video(num=3, seed=0):
     return np.where(valid[..., None], frames, -1.0).astype(np.float32), valid
 
 
+def _sources(warped):
+    """Stand-in source frames: the warped video's valid colours, as uint8."""
+    return np.round(warped.clip(0) * 255).astype(np.uint8)
+
+
 def test_inputs_follow_the_papers_storage():
     warped, valid = _video()
     with pytest.raises(ValueError, match="-1"):
-        PriorInputs(np.where(valid[..., None], warped, 0.0), valid, warped[:1])
+        PriorInputs(np.where(valid[..., None], warped, 0.0), valid, _sources(warped))
     with pytest.raises(TypeCheckError):  # the annotations reject it too (the suite checks them at run time)
-        PriorInputs(warped, valid[:, :-1], warped[:1])
+        PriorInputs(warped, valid[:, :-1], _sources(warped))
+    with pytest.raises(TypeCheckError):
+        PriorInputs(warped, valid, _sources(warped)[:1])
     error = error_without_type_hooks("""
         import numpy as np
         from pastel_core.prior.base import PriorInputs
         warped = np.zeros((3, 12, 16, 3), np.float32)
-        PriorInputs(warped, np.ones((3, 12, 15), bool), warped[:1])
+        PriorInputs(warped, np.ones((3, 12, 15), bool), np.zeros((3, 12, 16, 3), np.uint8))
     """)  # what a user gets
     assert error["type"] == "ValueError" and "expected [T, H, W, 3] and [T, H, W]" in error["message"], error
+    error = error_without_type_hooks("""
+        import numpy as np
+        from pastel_core.prior.base import PriorInputs
+        PriorInputs(np.zeros((3, 12, 16, 3), np.float32), np.ones((3, 12, 16), bool), np.zeros((1, 12, 16, 3)))
+    """)
+    assert error["type"] == "ValueError" and "the input frame of each warped frame" in error["message"], error
     with pytest.raises(ValueError, match="unknown prior backend 'nope'"):
         make_prior("nope")
 
@@ -45,13 +58,13 @@ def test_inputs_follow_the_papers_storage():
 def test_inpaint_fills_only_the_holes_and_keeps_them_consistent_in_time():
     warped, valid = _video()
     warped[:] = np.where(valid[..., None], 0.25, -1.0)  # a flat frame: the fill must be flat too
-    out = make_prior("inpaint").fill(PriorInputs(warped, valid, warped[:1].clip(0)))
+    out = make_prior("inpaint").fill(PriorInputs(warped, valid, _sources(warped)))
     assert out.shape == warped.shape and out.dtype == np.float32
     np.testing.assert_array_equal(out[valid], warped[valid])
     np.testing.assert_allclose(out[~valid], 0.25, atol=1 / 255)
     noisy, valid = _video(seed=1)
-    smooth = make_prior("inpaint", temporal_weight=0.9).fill(PriorInputs(noisy, valid, noisy[:1].clip(0)))
-    rough = make_prior("inpaint", temporal_weight=0.0).fill(PriorInputs(noisy, valid, noisy[:1].clip(0)))
+    smooth = make_prior("inpaint", temporal_weight=0.9).fill(PriorInputs(noisy, valid, _sources(noisy)))
+    rough = make_prior("inpaint", temporal_weight=0.0).fill(PriorInputs(noisy, valid, _sources(noisy)))
     change = lambda v: np.abs(np.diff(v, axis=0))[:, ~valid[0]].mean()  # noqa: E731
     assert change(smooth) < change(rough)
 
@@ -86,11 +99,11 @@ def test_panorama_prior_fills_holes_from_the_panorama():
                   torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64)).numpy()
     warped, valid = _video(num=1)
     geometry = ViewGeometry(cam, K[None], pano)
-    out = make_prior("panorama").fill(PriorInputs(warped, valid, warped.clip(0), None, geometry))
+    out = make_prior("panorama").fill(PriorInputs(warped, valid, _sources(warped), None, geometry))
     np.testing.assert_array_equal(out[valid], warped[valid])
     ys, xs = np.nonzero(~valid[0])
     rays = (np.linalg.inv(K) @ np.stack([xs, ys, np.ones_like(xs)]).astype(float)).T @ cam[0, :3, :3]
     expected, _ = ray_lookup(pano, np.zeros_like(rays), rays / np.linalg.norm(rays, axis=1, keepdims=True), 1)
     np.testing.assert_allclose(out[0, ys, xs], expected / 255.0, atol=1e-6)
     with pytest.raises(ValueError, match="needs the views"):
-        make_prior("panorama").fill(PriorInputs(warped, valid, warped.clip(0)))
+        make_prior("panorama").fill(PriorInputs(warped, valid, _sources(warped)))

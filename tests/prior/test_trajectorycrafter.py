@@ -1,5 +1,20 @@
-"""The TrajectoryCrafter adapter's conversions both ways and its errors, on
-CPU (the diffusion call itself needs a GPU and the weights: not run here)."""
+"""The TrajectoryCrafter adapter on CPU: its conversions both ways, its errors, and its contract with the
+pipeline, driven against a stand-in that records every call (the diffusion itself needs a GPU and the
+weights: not run here).
+
+What the stand-in checks is TrajectoryCrafter's demo as written in its repository
+(github.com/TrajectoryCrafter/TrajectoryCrafter: ``demo.py``, ``TrajCrafter.infer_gradual``, and the defaults of
+``inference.py``):
+- one ``TrajCrafter_Pipeline`` call per clip of ``video_length`` = 49 frames, ``height, width`` = 384, 672
+  (``sample_size``), ``num_inference_steps`` = 50, ``guidance_scale`` = 6.0, ``num_frames`` = the clip's length;
+- ``video``: the warped frames [1, 3, F, H, W] in [0, 1] (``(warped + 1) / 2`` of its [-1, 1] warp), holes 0;
+- ``mask_video``: ``(1 - mask) * 255`` of the warper's mask (1 where a point landed): 255 = generate, 0 = keep;
+- ``reference``: ``frames[:, :, :10]``, the first 10 source frames of the same clip [1, 3, 10, H, W] in [0, 1];
+- the prompt: a BLIP-2 caption of ``frames[video_length // 2]`` plus ``refine_prompt``; ``negative_prompt``:
+  inference.py's default; the frames returned in the order given (``.videos`` [1, 3, F, H, W]).
+"""
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,8 +25,12 @@ from pastel_core.prior.base import PriorInputs, make_prior
 from pastel_core.prior.trajectorycrafter import (
     BASE_MODEL_DIRS,
     CHECKOUT_FILES,
+    NEGATIVE_PROMPT,
+    QUALITY_SUFFIX,
+    Sampling,
     from_contract,
     missing_files,
+    refine_rounds,
     to_contract,
 )
 
@@ -24,7 +43,8 @@ def _inputs(num=12, height=480, width=360, hole=True):
     if hole:
         valid[:, 100:200, 50:150] = False
     warped = np.where(valid[..., None], video, -1.0).astype(np.float32)
-    return PriorInputs(warped, valid, video[:10]), video
+    sources = np.round(video * 255).astype(np.uint8)
+    return PriorInputs(warped, valid, sources), video
 
 
 @pytest.mark.parametrize(("num", "frames"), [(12, 13), (49, 49), (50, 53), (1, 1)])
@@ -47,6 +67,7 @@ def test_portrait_frames_are_letterboxed_not_stretched_and_the_mask_says_generat
     video = contract["video"][0]
     assert video.min() >= 0 and video.max() <= 1 and (video[:, :, 80:160, 192 + 40:192 + 120] == 0).all()
     assert contract["reference"].shape == (1, 3, 10, 384, 672)
+    assert (contract["reference"][0, :, :, :, :192] == 0).all()  # letterboxed like the video
 
 
 def test_round_trip_returns_the_input_video():
@@ -93,4 +114,81 @@ def test_config_reaches_the_backend(tmp_path):
     cfg = PriorConfig(backend="trajectorycrafter", trajectorycrafter_checkout=tmp_path, diffusion_steps=7,
                       prompt="a room")
     prior = make_prior(cfg.backend, **cfg.backend_options())
-    assert (prior.checkout, prior.steps, prior.guidance, prior.default_prompt) == (tmp_path, 7, 6.0, "a room")
+    assert (prior.checkout, prior.sampling.steps, prior.sampling.guidance, prior.default_prompt) == (
+        tmp_path, 7, 6.0, "a room")
+
+
+class _Pipeline:
+    """Stands in for ``TrajCrafter_Pipeline``: records each call and returns the video it was given (so that what
+    comes back shows which frames went where)."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, prompt, **kwargs):
+        self.calls.append({"prompt": prompt, **kwargs})
+        return type("Output", (), {"videos": torch.from_numpy(kwargs["video"]).float()})()
+
+
+def _numbered(num, height=24, width=40, hole_every=3):
+    """A video whose frame t is the grey level t (a frame's number is readable after any resize), its source
+    frames the grey level 200 - t, and holes in every ``hole_every``-th frame's left quarter."""
+    levels = np.arange(num, dtype=np.float32)
+    video = np.broadcast_to((levels / 255.0)[:, None, None, None], (num, height, width, 3)).astype(np.float32)
+    valid = np.ones((num, height, width), bool)
+    valid[::hole_every, :, : width // 4] = False
+    warped = np.where(valid[..., None], video, -1.0).astype(np.float32)
+    sources = np.broadcast_to((200 - levels).astype(np.uint8)[:, None, None, None], (num, height, width, 3)).copy()
+    return PriorInputs(warped, valid, sources), levels
+
+
+def test_the_pipeline_is_called_as_the_demo_calls_it_round_by_round():
+    """A 120-frame trajectory: rounds [0, 49), [49, 98), [98, 120), each a call with its own frames, reference and
+    caption, the last padded to 4k + 1 = 25 frames; what comes back is the input video, in order."""
+    inputs, levels = _numbered(120)
+    pipeline, captioned = _Pipeline(), []
+
+    def captioner(frame):
+        captioned.append(int(frame[0, 0, 0]))
+        return f"  frame {200 - int(frame[0, 0, 0])} "
+
+    out = refine_rounds(pipeline, inputs, Sampling(), to_device=np.ascontiguousarray, generator=lambda: "seeded",
+                        captioner=captioner)
+    assert [c["num_frames"] for c in pipeline.calls] == [49, 49, 25]
+    for call, (start, stop) in zip(pipeline.calls, [(0, 49), (49, 98), (98, 120)], strict=True):
+        count = stop - start
+        sizes = (call["height"], call["width"], call["num_inference_steps"], call["guidance_scale"])
+        assert sizes == (384, 672, 50, 6.0)
+        assert call["negative_prompt"] == NEGATIVE_PROMPT and call["generator"] == "seeded"
+        video, mask, reference = call["video"], call["mask_video"], call["reference"]
+        frames = call["num_frames"]
+        assert video.shape == (1, 3, frames, 384, 672) and mask.shape == (1, 1, frames, 384, 672)
+        assert 0 <= video.min() and video.max() <= 1 and set(np.unique(mask)) <= {0.0, 255.0}
+        # frame order: frame f of the call is trajectory frame start + f (the padding repeats the last)
+        centre = video[0, 0, :, 300, 400] * 255  # source column 24: right of every hole
+        expected = np.minimum(np.arange(call["num_frames"]), count - 1) + start
+        np.testing.assert_allclose(centre, levels[expected], atol=1e-3)
+        # mask polarity: the holes (every third trajectory frame, left quarter) are 255, the rest of the image 0
+        holes = ~inputs.valid[expected]
+        x = lambda col: 16 + 16 * col + 8  # noqa: E731  (24x40 letterboxed: scale 16, 640 wide, 16 px each side)
+        np.testing.assert_array_equal(mask[0, 0, :, 192, x(5)] == 255, holes[:, 12, 5])
+        assert holes[:, 12, 5].any() and (mask[0, 0, :, 192, x(30)] == 0).all()
+        assert (mask[0, 0, :, :, :16] == 255).all()  # the letterbox's padding: generate
+        # reference: the round's own first 10 source frames, in order
+        assert reference.shape == (1, 3, 10, 384, 672)
+        np.testing.assert_allclose(reference[0, 0, :, 192, x(19)] * 255, 200 - np.arange(start, start + 10), atol=1e-3)
+        # the prompt: the caption of the round's middle source frame (49 // 2 = 24 into a full round)
+        assert call["prompt"] == f"frame {start + count // 2}" + QUALITY_SUFFIX
+    assert captioned == [200 - (s + (e - s) // 2) for s, e in [(0, 49), (49, 98), (98, 120)]]
+    assert out.shape == (120, 24, 40, 3)
+    np.testing.assert_allclose(out[:, 12, 30, 0] * 255, levels, atol=0.5)  # all 120 frames back, in order
+
+
+def test_a_scene_prompt_replaces_the_caption():
+    inputs, _ = _numbered(10)
+    pipeline = _Pipeline()
+    refine_rounds(pipeline, replace(inputs, prompt="a cockatoo on a perch"), Sampling(), np.ascontiguousarray,
+                  lambda: None, captioner=lambda frame: pytest.fail("a scene prompt needs no caption"))
+    assert [c["prompt"] for c in pipeline.calls] == ["a cockatoo on a perch" + QUALITY_SUFFIX]
+    refine_rounds(pipeline, inputs, Sampling(), np.ascontiguousarray, lambda: None)  # neither: the suffix alone
+    assert pipeline.calls[-1]["prompt"] == "The video is of high quality" + QUALITY_SUFFIX.split("high quality", 1)[1]

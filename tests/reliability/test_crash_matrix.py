@@ -9,9 +9,10 @@ from tests.helpers.cli import child_env
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1800)]
 
-#: One trial each: the panorama (Numba kernels, loaded from the session's cache), the fit (a long
-#: optimisation) and the last stage; about 5 minutes on 2 cores.
-SAMPLE = ("panorama", "fit", "evaluate")
+#: One trial each: the panorama (Numba kernels, loaded from the session's cache) and the fit (a long
+#: optimisation, after which most stages are finished); about 3 minutes on 2 cores. ``pastel bench reliability``
+#: kills every stage.
+SAMPLE = ("panorama", "fit")
 
 
 def test_sigkill_inside_stages_then_resume_equals_uninterrupted(tiny_scene, tmp_path):

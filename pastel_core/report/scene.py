@@ -7,6 +7,7 @@ are; the report's own (frame strips, trajectory videos, validation triplets) go 
 """
 
 import json
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +27,9 @@ from pastel_core.fileio.video import read_video
 from pastel_core.report.load import RunFolder, load_run
 from pastel_core.report.media import MediaFolder, display_size, for_display, side_by_side
 from pastel_core.report.render import Metric, render_page, slug
-from pastel_core.report.viewer import write_viewer
+from pastel_core.report.viewer import ViewerData, write_viewer
+
+log = logging.getLogger(__name__)
 
 #: Frames shown of the input video, and validation frames shown per split.
 STRIP_FRAMES = 8
@@ -236,13 +239,24 @@ def _thumbnail(run: RunFolder, media: MediaFolder) -> str | None:
                                                                          max_width=240)))
 
 
+def _viewer(run: RunFolder, media: MediaFolder) -> tuple[ViewerData | None, str | None]:
+    """The viewer's files, or why there are none. A viewer that cannot be written leaves the rest of the page:
+    the section says why, and the log has the traceback."""
+    try:
+        viewer = write_viewer(run, media)
+    except Exception as exc:  # noqa: BLE001 (any failure of the viewer's own code: the page still has the rest)
+        log.warning("report of %s: the 4D viewer was not written", run.report.scene, exc_info=exc)
+        return None, f"its data could not be written ({type(exc).__name__}: {exc})"
+    return viewer, None if viewer else _absent(run, "render")
+
+
 def write_scene_report(run_dir: Path) -> Path:
     """Write ``run_dir/report.html`` (and ``report_files/``) from the run's artifacts; returns its path."""
     run = load_run(run_dir)
     media = MediaFolder(run.root)
     report = run.report
     validation, tables, protocol = _evaluation(run, media)
-    viewer = write_viewer(run, media)
+    viewer, viewer_missing = _viewer(run, media)
     stages = [{"name": s.name, "status": s.status.value, "seconds": f"{s.seconds:.2f}",
                "compute": f"{s.compute_seconds:.2f}", "queued": f"{s.queued_seconds:.2f}",
                "memory": "" if s.peak_rss_gib is None else f"{s.peak_rss_gib:.2f}",
@@ -254,7 +268,7 @@ def write_scene_report(run_dir: Path) -> Path:
         "input": _input_section(run, media), "panorama": _panorama_section(run),
         "trajectories": _trajectory_section(run, media), "validation": validation, "tables": tables,
         "protocol": protocol, "optimisation": _optimisation_section(run),
-        "viewer": viewer, "viewer_missing": None if viewer else _absent(run, "render"),
+        "viewer": viewer, "viewer_missing": viewer_missing,
         "thumbnail": _thumbnail(run, media), "store_missing": run.store is None,
         "params": json.dumps(report.params, indent=2, sort_keys=True),
     }

@@ -216,6 +216,8 @@ def write_viewer(run: RunFolder, media: MediaFolder) -> ViewerData | None:
     if rendered is None or scene is None or run.store is None or not run.store.is_intact(rendered.motion):
         return None
     train = scene.splits["train"]
+    if run.array(train.cam_from_world) is None or run.array(train.intrinsics) is None:
+        return None
     model = load_checkpoint(rendered.motion, run.store)
     arrays = scene4d_arrays(model, train.time_ids)
     extra, panorama_meta = {}, None

@@ -92,3 +92,21 @@ def test_pastel_view_opens_the_viewer_and_refuses_a_page_without_one(tiny_cli_ru
     (tmp_path / "report.html").write_text("<html>an older page</html>")
     assert main(["view", str(tmp_path)]) == 2
     assert "has no 4D viewer" in capsys.readouterr().err
+
+
+def test_a_viewer_that_cannot_be_written_leaves_the_rest_of_the_page(tiny_cli_run, tmp_path, monkeypatch, caplog):
+    import shutil
+
+    from pastel_core.report import scene
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_cli_run["out"], run, ignore=shutil.ignore_patterns("report_files"))
+
+    def broken(*_):
+        raise RuntimeError("no space left on device")
+
+    monkeypatch.setattr(scene, "write_viewer", broken)
+    html = scene.write_scene_report(run).read_text()
+    assert "Not available: its data could not be written (RuntimeError: no space left on device)." in html
+    assert "<script" not in html and 'data-metric="psnr"' in html  # the rest of the page is there
+    assert "the 4D viewer was not written" in caplog.text

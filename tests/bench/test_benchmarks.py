@@ -31,6 +31,7 @@ def test_bench_panorama_on_the_tiny_scene(tiny_scene):
     assert set(out["meets"]) == {"ratio", "peak_memory", "planning"}
 
 
+@pytest.mark.e2e  # a whole benchmark: the splatting of a trajectory and its kernels timed, 19 s on 2 cores
 def test_bench_warp_on_the_tiny_scene(tiny_scene):
     out = bench_warp(tiny_scene, max_trajectories=1)
     assert out["views"] == 49 and out["points_splatted"] > 0

@@ -40,7 +40,7 @@ def test_trajectory_error_is_zero_for_a_similar_trajectory(demo_train):
     assert err.ate_rms < 1e-9 and err.rotation_deg < 1e-5 and err.scale == pytest.approx(1 / 0.3)
 
 
-@pytest.mark.e2e  # SfM of 48 frames: 40 s (the fast tier's SfM is the 16-frame clip of test_stage.py)
+@pytest.mark.e2e  # SfM of 48 frames: 40 s
 def test_colmap_registers_the_demo_frames(demo_train):
     d = demo_train
     result = estimate_poses(d["rgb"], None, ColmapConfig())
@@ -60,6 +60,7 @@ def test_colmap_on_a_textureless_clip_is_a_clear_error():
         estimate_poses(flat, None, ColmapConfig(), "grey")
 
 
+@pytest.mark.e2e  # two SfM runs of the demo frames: 15 s on 2 cores
 def test_dynamic_masks_keep_features_off_moving_objects(demo_train):
     import cv2
 

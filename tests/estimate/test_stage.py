@@ -54,8 +54,8 @@ def test_colmap_poses_are_scaled_to_the_datasets_metric_depth(demo_train, tmp_pa
 @pytest.fixture(scope="module")
 def estimated_video(demo_train, tmp_path_factory):
     """The demo scene's first 16 frames as a plain image sequence, everything estimated, frames 4 and 12 held
-    out as the holdout protocol does (once per module). One round of cameras, depth and masks keeps the fast
-    tier fast; the long tier's test below runs the default two and compares."""
+    out as the holdout protocol does (once per module: 30-35 s on 2 cores, so its tests are in the long tier).
+    One round of cameras, depth and masks; the test of the second round runs the default two and compares."""
     tmp_path = tmp_path_factory.mktemp("video")
     images = export.export_images(demo_train["root"], tmp_path / "frames")
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
@@ -63,6 +63,7 @@ def estimated_video(demo_train, tmp_path_factory):
     return scene, estimate_stage(scene, EstimateConfig(mask_rounds=1), HoldoutConfig(every=8), store), store
 
 
+@pytest.mark.e2e  # reads estimated_video (SfM, depth and masks of a 16-frame clip)
 def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     scene, out, store = estimated_video
     with pytest.raises(StageError, match="poses='dataset' but the dataset has no camera poses"):
@@ -102,6 +103,7 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     assert masks.shape == (16, 120, 160) and masks.mean() < 0.2
 
 
+@pytest.mark.e2e  # reads estimated_video (SfM, depth and masks of a 16-frame clip)
 def test_fully_estimated_masks_tolerate_the_estimated_depth(estimated_video, demo_train):
     """The plane sweep's depth explains much of a moving object's motion as parallax, and its edges do not
     follow the objects: the residual to the one rigid flow, pooled over its depth segments, finds almost
@@ -116,6 +118,7 @@ def test_fully_estimated_masks_tolerate_the_estimated_depth(estimated_video, dem
     assert (masks & truth).sum() > 0.8 * masks.sum()  # precision: the static room stays static
 
 
+@pytest.mark.e2e  # reads estimated_video
 @pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks miss half the moving pixels of a "
                                         "16-frame clip (IoU 0.46; 0.52 after two rounds): motion along the epipolar "
                                         "lines is explained away by the plane sweep's depth; docs/inputs.md")

@@ -28,12 +28,13 @@ demo: install
 	$(BIN)/pastel run tests/data/video/cockatoo.mp4 --out $${PASTEL_HOME:-.pastel}/runs/cockatoo --preset smoke \
 		--set ingest.casual.frame_step=20 --set ingest.casual.max_side_px=160
 
-# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 9 min on 2 cores).
+# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 8 min on 2 cores,
+# 10 on a fresh clone, which also compiles the kernels).
 test: install
 	$(BIN)/python -m pytest -q -m "not e2e" --durations=15
 
 # The long tier: whole pipelines at the default preset, dataset jobs on every runner, the crash matrix, the
-# deployment worker, the real videos, ablations and benchmark nights (about 27 min on 2 cores).
+# deployment worker, the real videos, ablations, benchmark nights and whole benchmarks (about 31 min on 2 cores).
 test-e2e: install
 	$(BIN)/python -m pytest -q -m e2e --durations=15
 

@@ -171,9 +171,12 @@ def _camera(cam_from_world: np.ndarray, K: np.ndarray) -> dict:
             "K": [float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])]}
 
 
-def _cameras(run: RunFolder, scene: SceneArtifact, plan: TrajectoryArtifact | None) -> dict:
+def _cameras(run: RunFolder, scene: SceneArtifact, plan: TrajectoryArtifact | None) -> dict | None:
+    """Every camera the viewer can fly to, or None when the input cameras are not in the store."""
     train = scene.splits["train"]
     cams, Ks = run.array(train.cam_from_world), run.array(train.intrinsics)
+    if cams is None or Ks is None:
+        return None
     inputs = [_camera(cams[i], Ks[i]) | {"frame": float(i), "time": train.time_ids[i], "item": train.item_ids[i]}
               for i in range(train.num_frames)]
     views = []
@@ -216,7 +219,8 @@ def write_viewer(run: RunFolder, media: MediaFolder) -> ViewerData | None:
     if rendered is None or scene is None or run.store is None or not run.store.is_intact(rendered.motion):
         return None
     train = scene.splits["train"]
-    if run.array(train.cam_from_world) is None or run.array(train.intrinsics) is None:
+    cameras = _cameras(run, scene, run.manifest("trajectory", TrajectoryArtifact))
+    if cameras is None:
         return None
     model = load_checkpoint(rendered.motion, run.store)
     arrays = scene4d_arrays(model, train.time_ids)
@@ -234,9 +238,9 @@ def write_viewer(run: RunFolder, media: MediaFolder) -> ViewerData | None:
                          "on": shown or bool(run.report.params.get("render", {}).get("panorama_background"))}
     layout, buffer = pack(arrays, extra)
     quantised = scene_from_arrays(dequantise(layout, buffer), model.bases.canonical_t)
-    cameras = _cameras(run, scene, run.manifest("trajectory", TrajectoryArtifact))
+    compared = _compared_frames(train.num_frames)
     stills, scores = [], []
-    for i in _compared_frames(train.num_frames):
+    for i in compared:
         cam = torch.tensor(cameras["inputs"][i]["cam_from_world"], dtype=torch.float32).reshape(4, 4)
         fx, fy, cx, cy = cameras["inputs"][i]["K"]
         K = torch.tensor([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=torch.float32)
@@ -252,7 +256,7 @@ def write_viewer(run: RunFolder, media: MediaFolder) -> ViewerData | None:
             "counts": {"static": int(len(arrays["static_means"])), "dynamic": int(len(arrays["dynamic_means"])),
                        "bases": int(arrays["basis_rot6d"].shape[0]), "frames": int(arrays["basis_rot6d"].shape[1])},
             "canonical_frame": int(model.bases.canonical_t), "panorama": panorama_meta, "focus_distance": focus,
-            "quantisation_psnr": {"frames": _compared_frames(train.num_frames),
+            "quantisation_psnr": {"frames": compared,
                                   "psnr": [float(s) if np.isfinite(s) else None for s in scores],
                                   "mean": mean_psnr if np.isfinite(mean_psnr) else None},
             **cameras, **layout}

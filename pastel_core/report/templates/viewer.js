@@ -167,7 +167,7 @@ void main() {
   }
 
   // ---- cameras: cam_from_world row-major (OpenCV axes), intrinsics (fx, fy, cx, cy) of a base size ----
-  const state = {frame: meta.canonical_frame, view: null, K: null, base: null, scale: null, fixedScale: null,
+  const state = {frame: meta.canonical_frame, view: null, K: null, base: null, fixedScale: null,
                  background: !!(meta.panorama && meta.panorama.on), frusta: true, trajectories: true,
                  playing: null, lastDraw: null, at: null};
   const columnMajor = (m) => [0, 1, 2, 3].flatMap((c) => [0, 1, 2, 3].map((r) => m[4 * r + c]));
@@ -183,7 +183,6 @@ void main() {
     const b = state.base;
     const s = state.fixedScale || Math.max(1, Math.min(DISPLAY_WIDTH / b.width, DISPLAY_HEIGHT / b.height));
     const w = Math.round(b.width * s), h = Math.round(b.height * s);
-    state.scale = s;
     state.K = [b.K[0] * s, b.K[1] * s, s * (b.K[2] + 0.5) - 0.5, s * (b.K[3] + 0.5) - 0.5];
     if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
   }
@@ -204,9 +203,8 @@ void main() {
       for (let k = 0; k < 4; k++) { pts.push(c, q[k], q[k], q[(k + 1) % 4]); cols.push(colour, colour, colour, colour); }
     };
     const step = Math.max(1, Math.ceil(meta.inputs.length / 30));
-    const fr = {start: 0};
     meta.inputs.forEach((cam, i) => { if (i % step === 0) frustum(cam, meta.width, meta.height, [1, 0.85, 0.2]); });
-    fr.count = pts.length;
+    const frusta = pts.length;
     for (const traj of meta.trajectories) {
       const colour = [0.3, 0.8, 1.0];
       for (let l = 0; l + 1 < traj.steps.length; l++) {
@@ -214,7 +212,7 @@ void main() {
         cols.push(colour, colour);
       }
     }
-    return {data: new Float32Array(pts.flatMap((p, i) => [...p, ...cols[i]])), frusta: fr.count,
+    return {data: new Float32Array(pts.flatMap((p, i) => [...p, ...cols[i]])), frusta,
             total: pts.length};
   }
   const overlay = overlayGeometry();

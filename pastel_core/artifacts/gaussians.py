@@ -52,13 +52,19 @@ class GaussianSceneArtifact(BaseModel):
         return [self.checkpoint, self.losses, *self.figures.values()]
 
 
+#: ``RenderArtifact.predictions``' key of the refined views over the panorama background.
+BACKGROUND_KEY = "refined_background"
+
+
 class RenderArtifact(BaseModel):
     """Renders of the 4D scene: evaluation views, trajectory videos, exports and speed."""
 
     model_config = _FROZEN
     schema_version: Literal[1] = 1
     predictions: dict[str, dict[str, ArtifactRef]] = Field(
-        description="Method (fit, refined) -> split -> npy uint8 [N, H, W, 3] of the evaluation views.")
+        description="Method -> split -> npy uint8 [N, H, W, 3] of the evaluation views: fit and refined alone "
+                    "(black where no Gaussian covers a pixel, as the paper renders), refined_background over the "
+                    "panorama background (when it is on).")
     trajectory_videos: tuple[ArtifactRef, ...] = Field(description="MP4 of each trajectory, refined scene.")
     splat_ply: ArtifactRef = Field(description="3DGS PLY of the refined scene at the canonical frame.")
     motion: ArtifactRef = Field(description="NPZ: the whole scene (canonical Gaussians, motion bases, logits).")

@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.artifacts.evaluate import EvaluationArtifact, FrameScore, SplitScore
-from pastel_core.artifacts.gaussians import RenderArtifact
+from pastel_core.artifacts.gaussians import BACKGROUND_KEY, RenderArtifact
 from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.errors import StageError
@@ -120,13 +120,18 @@ def score_split(method: str, split: SplitArtifact, pred: np.ndarray, truth: Trut
                       predictions=pred_ref or store.put_array(pred, f"{split.name} predictions uint8 [N, H, W, 3]"))
 
 
-PASTEL, FIT_ONLY = "pastel", "4DGS fit only (no prior)"
+#: Methods scored: the refined 4D scene alone (as the paper renders: the primary, compared with its tables),
+#: the same over the panorama background, and the fitted scene alone (the no-prior baseline).
+PASTEL, PASTEL_BACKGROUND, FIT_ONLY = "pastel", "pastel + panorama background", "4DGS fit only (no prior)"
+_RENDERED = (("refined", PASTEL), (BACKGROUND_KEY, PASTEL_BACKGROUND), ("fit", FIT_ONLY))
 
 
 def evaluate_stage(scene: SceneArtifact, rendered: RenderArtifact | None, filled: PriorArtifact | None,
                    cfg: EvaluateConfig, store: ArtifactStore) -> EvaluationArtifact:
-    """Scores the 4D scene's renders (refined: ``pastel``; fitted only: the no-prior baseline) and the warp +
-    prior predictions (the prior stage's fill of the warped evaluation views), those that are given."""
+    """Scores the 4D scene's renders (refined: ``pastel``, alone and over the panorama background; fitted only:
+    the no-prior baseline) and the warp + prior predictions (the prior stage's fill of the warped evaluation
+    views), those that are given. The primary method, whose means are ``mean_metrics_dict.json`` and the
+    headline metrics, is ``pastel`` alone: rendered as the paper renders, so comparable with its tables."""
     if rendered is None and filled is None:
         raise StageError(f"scene {scene.source.name}: nothing to evaluate (neither renders nor prior fills given)")
     start = time.perf_counter()
@@ -135,8 +140,9 @@ def evaluate_stage(scene: SceneArtifact, rendered: RenderArtifact | None, filled
     # method -> split -> (predictions, their store ref when the render stage stored them)
     methods: dict[str, dict[str, tuple[np.ndarray, ArtifactRef | None]]] = {}
     if rendered is not None:
-        for key, label in (("refined", PASTEL), ("fit", FIT_ONLY)):
-            methods[label] = {n: (store.get_array(r), r) for n, r in rendered.predictions.get(key, {}).items()}
+        for key, label in _RENDERED:
+            if key in rendered.predictions:
+                methods[label] = {n: (store.get_array(r), r) for n, r in rendered.predictions[key].items()}
     warp_label = None
     if filled is not None:
         warp_label = f"warp + {filled.backend} prior"

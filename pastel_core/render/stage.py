@@ -6,9 +6,11 @@
   evaluator reads (uint8 [N, H, W, 3], split order); a view at a training
   frame's time is rendered at that frame, one between two training frames (a
   held-out frame) with the motion interpolated between them, any other at
-  the nearest training frame. Where no Gaussian covers a pixel, the
-  inpainted panorama shows through (``background.py``; off with
-  ``panorama_background=False``).
+  the nearest training frame. The refined scene's views are stored twice:
+  alone (``refined``: black where no Gaussian covers a pixel, as the paper
+  renders, so what is compared with its tables) and over the inpainted
+  panorama (``refined_background``, ``background.py``; not rendered with
+  ``panorama_background=False``). Both come from one rasterization.
 * Every trajectory rendered to an MP4, for people to watch.
 * Rendering speed (evaluation views, no gradients).
 * Exports: the scene at its canonical frame (and at chosen frames) as the
@@ -22,7 +24,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
-from pastel_core.artifacts.gaussians import GaussianSceneArtifact, RenderArtifact
+from pastel_core.artifacts.gaussians import BACKGROUND_KEY, GaussianSceneArtifact, RenderArtifact
 from pastel_core.artifacts.models import ArtifactRef, MediaType, SceneArtifact, SplitArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
@@ -50,27 +52,44 @@ class RenderConfig(BaseModel):
                                                         "pixel (background.py); False: black.")
 
 
+def _uint8(rgb: torch.Tensor) -> np.ndarray:
+    return np.round(rgb.detach().clamp(0, 1).cpu().numpy() * 255).astype(np.uint8)
+
+
+def render_views(model: GaussianScene, t: int | float, cam_from_world: torch.Tensor, K: torch.Tensor, width: int,
+                 height: int, background: PanoramaBackground | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """uint8 [H, W, 3] of one view alone, and over the panorama background when one is given (else None)."""
+    out = model.render(t, cam_from_world[None], K[None], width, height)
+    alone = _uint8(out.rgb[0])
+    if background is None:
+        return alone, None
+    over = out.rgb[0] + (1.0 - out.alpha[0])[..., None] * background.image(cam_from_world, K, width, height)
+    return alone, _uint8(over)
+
+
 def render_view(model: GaussianScene, t: int | float, cam_from_world: torch.Tensor, K: torch.Tensor, width: int,
                 height: int, background: PanoramaBackground | None) -> np.ndarray:
     """uint8 [H, W, 3] of one view, over the panorama background when one is given."""
-    out = model.render(t, cam_from_world[None], K[None], width, height)
-    rgb = out.rgb[0]
-    if background is not None:
-        rgb = rgb + (1.0 - out.alpha[0])[..., None] * background.image(cam_from_world, K, width, height)
-    return np.round(rgb.clamp(0, 1).cpu().numpy() * 255).astype(np.uint8)
+    alone, over = render_views(model, t, cam_from_world, K, width, height, background)
+    return alone if over is None else over
 
 
 def render_split(model: GaussianScene, split: SplitArtifact, train: SplitArtifact, store: ArtifactStore,
-                 background: PanoramaBackground | None = None) -> np.ndarray:
+                 background: PanoramaBackground | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """A split's views alone and over ``background`` (None when no background is given), uint8 [N, H, W, 3]."""
     device = model.static.means.device
     cams = torch.from_numpy(store.get_array(split.cam_from_world)).float().to(device)
     Ks = torch.from_numpy(store.get_array(split.intrinsics)).float().to(device)
-    out = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
+    alone = np.zeros((split.num_frames, split.height, split.width, 3), np.uint8)
+    over = None if background is None else np.zeros_like(alone)
     with torch.no_grad():
         for i, t in enumerate(split.time_ids):
-            out[i] = render_view(model, train.frame_position(t), cams[i], Ks[i], split.width, split.height,
-                                 background)
-    return out
+            a, o = render_views(model, train.frame_position(t), cams[i], Ks[i], split.width, split.height,
+                                background)
+            alone[i] = a
+            if over is not None:
+                over[i] = o
+    return alone, over
 
 
 def splat_ply_at(model: GaussianScene, t: int, store: ArtifactStore, meaning: str) -> ArtifactRef:
@@ -106,11 +125,15 @@ def render_stage(scene: SceneArtifact, fitted: GaussianSceneArtifact, refined: G
             if split is None or name == "train":
                 continue
             t0 = time.perf_counter()
-            images = render_split(model, split, train, store, background)
+            # The fitted scene is a baseline compared with the paper's way of rendering: alone only.
+            alone, over = render_split(model, split, train, store, background if method == "refined" else None)
             if method == "refined":
                 render_seconds += time.perf_counter() - t0
-                rendered += len(images)
-            predictions[method][name] = store.put_array(images, f"{method} renders of {name} uint8 [N, H, W, 3]")
+                rendered += len(alone)
+            predictions[method][name] = store.put_array(alone, f"{method} renders of {name} uint8 [N, H, W, 3]")
+            if over is not None:
+                predictions.setdefault(BACKGROUND_KEY, {})[name] = store.put_array(
+                    over, f"refined renders of {name} over the panorama background uint8 [N, H, W, 3]")
     final = models["refined"]
     videos = []
     with torch.no_grad():

@@ -21,6 +21,7 @@ from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.artifacts.prior import PriorArtifact
 from pastel_core.artifacts.trajectory import TrajectoryArtifact
 from pastel_core.evaluate.holdout import CAVEAT, HOLDOUT
+from pastel_core.evaluate.stage import PASTEL_BACKGROUND
 from pastel_core.evaluate.table import format_metric, metric_order, split_tables
 from pastel_core.fileio.images import read_png
 from pastel_core.fileio.video import read_video
@@ -184,7 +185,7 @@ def _evaluation(run: RunFolder, media: MediaFolder) -> tuple[Section, list[dict]
     section = Section(missing=None if scores.splits else "the scene has no evaluation views (no val, beyond or "
                                                          "holdout split with images)")
     for score in scores.splits:
-        if score.method == scores.primary:
+        if score.method in (scores.primary, PASTEL_BACKGROUND):
             section.rows.append({"split": score.split, "method": score.method,
                                  "frames": _validation_rows(run, media, score, scene)})
     tables = []

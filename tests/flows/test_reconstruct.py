@@ -49,7 +49,8 @@ def test_second_run_is_all_cache_hits_and_damage_forces_rerun(run_flow, tiny_sce
     assert len(expanded.trajectories) == 8 and all(store.is_intact(r) for r in expanded.refs())
     scores = EvaluationArtifact.model_validate_json((out1 / "stages" / "evaluate.json").read_text())
     assert [(s.method, s.split) for s in scores.splits][:2] == [("pastel", "val"), ("pastel", "beyond")]
-    assert {s.method for s in scores.splits} == {"pastel", "4DGS fit only (no prior)", "warp + panorama prior"}
+    assert {s.method for s in scores.splits} == {"pastel", "pastel + panorama background", "4DGS fit only (no prior)",
+                                                 "warp + panorama prior"}
     assert all(store.is_intact(r) for r in scores.refs())
     assert set(json.loads((out1 / "mean_metrics_dict.json").read_text())) == {"psnr", "ssim", "lpips", "mpsnr",
                                                                              "mssim", "mlpips"}

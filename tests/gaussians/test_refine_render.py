@@ -102,3 +102,25 @@ def test_the_panorama_background_looks_up_the_pixel_ray_direction():
     hit = np.array([np.sqrt(100 - 25), -5.0])  # where the +x ray from (0, -5) meets radius 10
     expected = (np.arctan2(hit[1], hit[0]) / (2 * np.pi) + 0.5) % 1.0
     assert abs(float(bg.image(cam, K, 15, 11)[5, 7, 0]) - expected) <= 1.0 / w + 1e-6
+
+
+def test_the_render_alone_is_the_same_with_or_without_a_background():
+    """The render compared with the paper is the 4D scene alone, whatever the background setting; over a
+    background, the render changes only where the Gaussians leave the pixel uncovered."""
+    from pastel_core.gaussians.background import PanoramaBackground
+    from pastel_core.render.stage import render_views
+
+    model = _wall_scene()
+    model.static.means.data[:600, 2] = 50.0  # half the wall far away and tiny: pixels left uncovered
+    gen = torch.Generator().manual_seed(1)
+    bg = PanoramaBackground(torch.rand(32, 64, 3, generator=gen), torch.eye(4), radius_m=10.0)
+    K = intrinsics_matrix(20.0, 20.0, 15.5, 11.5).float()
+    alone_without, none = render_views(model, 0, torch.eye(4), K, 32, 24, None)
+    alone, over = render_views(model, 0, torch.eye(4), K, 32, 24, bg)
+    assert none is None
+    np.testing.assert_array_equal(alone, alone_without)
+    with torch.no_grad():
+        alpha = model.render(0, torch.eye(4)[None], K[None], 32, 24).alpha[0].numpy()
+    changed = np.abs(over.astype(int) - alone.astype(int)).max(-1) > 1
+    assert changed.any() and (~changed).any()
+    assert (alpha[changed] < 0.99).all()  # only uncovered pixels show the background

@@ -15,7 +15,7 @@ import torch
 from PIL import Image
 from scipy.ndimage import binary_dilation
 
-from pastel_core.artifacts.gaussians import RenderArtifact
+from pastel_core.artifacts.gaussians import BACKGROUND_KEY, RenderArtifact
 from pastel_core.artifacts.panorama import PanoramaArtifact
 from pastel_core.evaluate.metrics import psnr
 from pastel_core.gaussians.background import PanoramaBackground
@@ -103,7 +103,8 @@ def test_dynamic_gaussians_move_as_the_model_moves_them(viewer, tiny_cli_run):
 
 def test_the_viewer_renders_what_the_render_stage_renders(viewer, run):
     """An input camera against ``render_view`` of the stored scene (the render stage's function), and every
-    evaluation view against the render stage's own images of it, over the panorama background."""
+    evaluation view against the render stage's own images of it: over the panorama background, and (the
+    first view) alone."""
     page, problems = viewer
     folder, model = run
     meta = page.evaluate("PASTEL_VIEWER.meta")
@@ -120,8 +121,14 @@ def test_the_viewer_renders_what_the_render_stage_renders(viewer, run):
     rendered = folder.manifest("render", RenderArtifact)
     for k, view in enumerate(meta["views"]):
         page.evaluate(f"pastelViewer.view({k})")
-        want = folder.array(rendered.predictions["refined"][view["split"]])[view["index"]]
+        want = folder.array(rendered.predictions[BACKGROUND_KEY][view["split"]])[view["index"]]
         scores[f"{view['split']} {view['item']}"] = psnr(_canvas(page), want)
+    page.evaluate("pastelViewer.setBackground(false)")
+    first = meta["views"][0]
+    page.evaluate("pastelViewer.view(0)")
+    alone = folder.array(rendered.predictions["refined"][first["split"]])[first["index"]]
+    scores[f"{first['split']} {first['item']} alone"] = psnr(_canvas(page), alone)
+    page.evaluate("pastelViewer.setBackground(true)")
     print(scores)
     assert meta["views"] and min(scores.values()) >= MIN_PSNR_DB, scores
     assert not problems, problems

@@ -198,7 +198,7 @@ def _parser(with_params_help: bool = True) -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="score a folder of predicted images (sorted names) against a scene's views")
     p.add_argument("pred_dir", type=Path)
     p.add_argument("scene", type=Path)
-    p.add_argument("--protocol", default="dycheck", choices=["dycheck", "som", "cognvs"])
+    p.add_argument("--protocol", default="dycheck", choices=["dycheck", "som", "kubric4d", "cognvs", "nvidia"])
     p.add_argument("--split", default="val", help="split the predictions are for (default val)")
     p.add_argument("--factor", type=int, default=None, help="image factor (default: the protocol's, else 2)")
     p.add_argument("--lpips-alexnet", type=Path, default=None, help="torchvision alexnet-owt-7be5be79.pth")

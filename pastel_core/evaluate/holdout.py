@@ -23,7 +23,7 @@ import logging
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pastel_core.artifacts.models import SceneArtifact, SplitArtifact
+from pastel_core.artifacts.models import SceneArtifact, SceneKind, SplitArtifact
 from pastel_core.errors import StageError
 from pastel_core.fileio.store import ArtifactStore
 
@@ -36,13 +36,18 @@ CAVEAT = ("held-out input frames measure interpolation between the input views i
 _FRAME_REFS = ("cam_from_world", "intrinsics", "rgb", "depth_m", "dynamic_mask")
 
 
+#: The protocol ``auto`` picks for a scene with evaluation views, by the dataset it comes from (dycheck for
+#: the others, the synthetic scenes among them).
+DATASET_PROTOCOLS = {SceneKind.KUBRIC4D: "kubric4d", SceneKind.NSFF: "nvidia"}
+
+
 def resolve_protocol(name: str, scene: SceneArtifact) -> str:
-    """``name``, with ``auto`` resolved: ``dycheck`` when the scene has evaluation views (a ``val`` or
-    ``beyond`` split with images), else ``holdout``."""
+    """``name``, with ``auto`` resolved: for a scene with evaluation views (a ``val`` or ``beyond`` split with
+    images) its dataset's protocol (kubric4d, nvidia; else dycheck), else ``holdout``."""
     if name != "auto":
         return name
     has_views = any(n in scene.splits and scene.splits[n].rgb is not None for n in ("val", "beyond"))
-    return "dycheck" if has_views else HOLDOUT
+    return DATASET_PROTOCOLS.get(scene.source.kind, "dycheck") if has_views else HOLDOUT
 
 
 class HoldoutConfig(BaseModel):

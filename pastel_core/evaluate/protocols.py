@@ -4,8 +4,15 @@
   beside the full-image ones; 11-tap Gaussian SSIM as a partial convolution;
   spatial AlexNet LPIPS averaged over the mask.
 * ``som``: as dycheck, at factor 1 (720 x 960).
+* ``kubric4d``: as dycheck, at factor 1 (576 x 384, the resolution CogNVS
+  scores Kubric-4D at), with covisibility masks computed from the multi-view
+  depth and the objects' motion (``scenes/kubric_covisibility.py``).
 * ``cognvs``: at the given resolution, unmasked; scikit-image's 7 x 7 uniform
   SSIM with sample covariance; non-spatial AlexNet LPIPS.
+* ``nvidia``: the Nvidia Dynamic Scenes protocol of DynamicNeRF (Gao et al.
+  2021), which the NSFF rows of the literature use: the first rig camera at
+  every time step, 480 x 270, unmasked, scikit-image's SSIM, non-spatial
+  AlexNet LPIPS.
 * ``holdout``: input frames held out of training (``holdout.py``), at the
   input's resolution, unmasked, with DyCheck's SSIM and LPIPS; each also over
   the static region (outside the frame's dynamic mask).
@@ -29,6 +36,7 @@ from pastel_core.evaluate.metrics import covered_windows, psnr, ssim, ssim_map
 class Protocol:
     name: str
     factor: int | None  # the dataset resolution factor its published numbers use (None: as given)
+    resolution: tuple[int, int] | None  # (W, H) of the published numbers' images (None: as given)
     masked: bool
     ssim_window: str
     lpips_spatial: bool
@@ -36,12 +44,18 @@ class Protocol:
 
 
 PROTOCOLS = {
-    "dycheck": Protocol("dycheck", 2, True, "gaussian11", True,
+    "dycheck": Protocol("dycheck", 2, (360, 480), True, "gaussian11", True,
                         "DyCheck/MoSca: 2x, covisibility-masked, partial-convolution SSIM, spatial AlexNet LPIPS"),
-    "som": Protocol("som", 1, True, "gaussian11", True, "Shape of Motion: as dycheck at 1x"),
-    "cognvs": Protocol("cognvs", None, False, "uniform7", False,
+    "som": Protocol("som", 1, (720, 960), True, "gaussian11", True, "Shape of Motion: as dycheck at 1x"),
+    "kubric4d": Protocol("kubric4d", 1, (576, 384), True, "gaussian11", True,
+                         "Kubric-4D: 1x (576x384), as dycheck, covisibility from the multi-view depth and the "
+                         "objects' motion"),
+    "cognvs": Protocol("cognvs", None, None, False, "uniform7", False,
                        "CogNVS: unmasked, scikit-image 7x7 uniform SSIM, non-spatial AlexNet LPIPS"),
-    "holdout": Protocol("holdout", None, False, "gaussian11", True,
+    "nvidia": Protocol("nvidia", None, (480, 270), False, "uniform7", False,
+                       "Nvidia Dynamic Scenes (DynamicNeRF): the first rig camera at every time, 480x270, unmasked, "
+                       "scikit-image 7x7 uniform SSIM, non-spatial AlexNet LPIPS"),
+    "holdout": Protocol("holdout", None, None, False, "gaussian11", True,
                         f"every k-th input frame held out of training, full image and static region; {CAVEAT}"),
 }
 DYCHECK_KEYS = ("psnr", "ssim", "lpips", "mpsnr", "mssim", "mlpips")

@@ -46,9 +46,10 @@ class EvaluateConfig(BaseModel):
     """Evaluation: protocol, splits and the LPIPS weight files."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    protocol: Literal["auto", "dycheck", "som", "cognvs", "holdout"] = Field(
-        "auto", description="auto (dycheck for a scene with val or beyond views, else holdout) | dycheck | som | "
-                            "cognvs | holdout (every holdout_every-th input frame left out of training and "
+    protocol: Literal["auto", "dycheck", "som", "kubric4d", "cognvs", "nvidia", "holdout"] = Field(
+        "auto", description="auto (for a scene with val or beyond views its dataset's: kubric4d for Kubric-4D, "
+                            "nvidia for NSFF, else dycheck; for one without, holdout) | dycheck | som | kubric4d | "
+                            "cognvs | nvidia | holdout (every holdout_every-th input frame left out of training and "
                             "scored; docs/evaluation.md).")
     holdout_every: int = Field(8, ge=2, description="The holdout protocol's stride: every k-th input frame is "
                                                     "held out.")

@@ -8,8 +8,11 @@
 
 The per-view JSON holds ``scene.resolution`` (W, H), ``scene.num_frames``,
 optionally ``scene.frame_rate``, ``camera.K`` (3x3, normalised by W and H,
-with Blender's sign flips), and per frame ``camera.quaternions`` (w, x, y, z,
-Blender camera-to-world) and ``camera.positions``.
+with Blender's sign flips), per frame ``camera.quaternions`` (w, x, y, z,
+Blender camera-to-world) and ``camera.positions``, and ``instances``: one
+entry per object, in segmentation order (instance ``k`` has segmentation id
+``k + 1``), with its world pose per frame (``positions``, ``quaternions``
+w, x, y, z), as Kubric's ``get_instance_info`` writes them.
 """
 
 import re
@@ -41,10 +44,18 @@ class KubricCameraMeta(BaseModel):
     positions: list[tuple[float, float, float]]
 
 
+class KubricInstanceMeta(BaseModel):
+    model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
+    positions: list[tuple[float, float, float]] = Field(description="World position per frame.")
+    quaternions: list[tuple[float, float, float, float]] = Field(description="World rotation (w, x, y, z) per frame.")
+
+
 class KubricViewMeta(BaseModel):
     model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
     scene: KubricSceneMeta
     camera: KubricCameraMeta
+    instances: list[KubricInstanceMeta] | None = Field(None, description="Objects in segmentation order "
+                                                                         "(None: not recorded).")
 
 
 def view_json_path(root: Path, view: int) -> Path:
@@ -84,6 +95,10 @@ def read_view_meta(root: Path, view: int) -> KubricViewMeta:
     if len(meta.camera.quaternions) != n or len(meta.camera.positions) != n:
         raise SceneError(path, f"num_frames {n} but {len(meta.camera.quaternions)} quaternions and "
                                f"{len(meta.camera.positions)} positions")
+    for k, instance in enumerate(meta.instances or []):
+        if len(instance.quaternions) != n or len(instance.positions) != n:
+            raise SceneError(path, f"num_frames {n} but instance {k} has {len(instance.quaternions)} quaternions "
+                                   f"and {len(instance.positions)} positions")
     return meta
 
 

@@ -5,6 +5,7 @@ Dynamic Scenes release (``<scene>/dense/``)::
     images/              N images sorted by name (also images_<k>/ downscaled by k, or images_<W>x<H>/)
     motion_masks/        optional, one PNG per image, white = moving (NSFF)
     disp/                optional MiDaS disparity (relative, unused: depth is estimated)
+    mv_images/{t:05d}/cam{k:02d}.jpg   optional, Nvidia release: rig camera k (1-12) at time t
 
 The 3x5 matrix is ``[R | t | hwf]`` with R's columns the camera's **down,
 right, backwards** axes in world, t the camera centre, and hwf = (H, W, focal)
@@ -53,6 +54,18 @@ def cam_from_world_from_llff(world_from_llff: np.ndarray) -> np.ndarray:
     out[:, :3, :3] = rot_cw
     out[:, :3, 3] = -(rot_cw @ centre[..., None])[..., 0]
     return out
+
+
+def multiview_image(root: Path, time_id: int, camera: int) -> Path | None:
+    """``mv_images/{t:05d}/cam{k:02d}`` with any image suffix (None: absent)."""
+    folder = scene_dir(root) / "mv_images" / f"{time_id:05d}"
+    return next((p for s in IMAGE_SUFFIXES if (p := folder / f"cam{camera:02d}{s}").is_file()), None)
+
+
+def multiview_times(root: Path) -> list[int]:
+    """The times of ``mv_images/``' numbered folders, sorted (empty: no such folder)."""
+    folder = scene_dir(root) / "mv_images"
+    return sorted(int(p.name) for p in folder.iterdir() if p.is_dir() and p.name.isdigit()) if folder.is_dir() else []
 
 
 def image_files(folder: Path) -> list[Path]:

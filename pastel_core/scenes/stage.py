@@ -12,7 +12,7 @@ from pastel_core.scenes.colmap_project import load_colmap_project
 from pastel_core.scenes.dycheck import DYCHECK_EVAL_FACTOR, load_dycheck
 from pastel_core.scenes.frames import LoadedScene, store_loaded_scene
 from pastel_core.scenes.kubric import KubricConfig, load_kubric
-from pastel_core.scenes.nsff import load_nsff
+from pastel_core.scenes.nsff import NsffConfig, load_nsff
 from pastel_core.scenes.perturb import perturb_training_estimates
 from pastel_core.scenes.transforms import load_transforms
 
@@ -35,6 +35,7 @@ class IngestConfig(BaseModel):
                                                                 "per axis) on the training camera orientations.")
     noise_seed: int = Field(0, description="Seed of the simulated estimation noise.")
     kubric: KubricConfig = Field(KubricConfig(), description="Kubric-4D: input and evaluation views.")
+    nsff: NsffConfig = Field(NsffConfig(), description="NSFF / Nvidia Dynamic Scenes: evaluation rig cameras.")
     casual: CasualConfig = Field(CasualConfig(), description="Plain videos and image folders: frame selection, "
                                                              "size, optional intrinsics.")
 
@@ -46,7 +47,7 @@ def open_scene(source: SceneSource, cfg: IngestConfig) -> LoadedScene:
     if source.kind is SceneKind.KUBRIC4D:
         return load_kubric(source, cfg.factor, cfg.kubric)
     if source.kind is SceneKind.NSFF:
-        return load_nsff(source, cfg.factor)
+        return load_nsff(source, cfg.factor, cfg.nsff)
     if source.kind is SceneKind.TRANSFORMS:
         return load_transforms(source, cfg.factor)
     if source.kind is SceneKind.COLMAP:

@@ -4,17 +4,26 @@ release), NSFF/LLFF, a plain video file and an image folder.
 Each exporter reads the DyCheck-layout scene at 1x through ``load_dycheck``
 and writes exactly the files its format's readers expect, so every loader is
 tested on a scene whose ground truth is known. What a format cannot hold is
-dropped and said here: LLFF has no principal point (it is the image centre)
-and no evaluation split; Kubric-4D has no covisibility masks; a video holds
+dropped and said here: LLFF has no principal point (it is the image centre);
+Kubric-4D has no covisibility masks (its loader computes them from what the
+export writes, which the generator's own masks then check); a video holds
 only the training frames.
+
+Kubric-4D and NSFF hold more than the DyCheck layout does: every view's depth,
+the objects' ids and poses (Kubric-4D), and every camera at every time
+(``mv_images/``, NSFF). For those the exporter rebuilds the scene from its
+provenance (``pastel_synth.json``: the generator's config and seed) and
+renders them.
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from pastel_core.artifacts.models import SceneKind, SceneSource
+from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio import kubric as kub
 from pastel_core.fileio.atomic import atomic_open
 from pastel_core.fileio.dycheck_writer import staging_dir, write_json
@@ -24,6 +33,9 @@ from pastel_core.geometry.camera import ray_directions
 from pastel_core.geometry.se3 import rotmat_to_quat, se3_inverse
 from pastel_core.scenes.dycheck import load_dycheck
 from pastel_core.scenes.frames import LoadedScene, LoadedSplit
+from pastel_core.synth.config import SynthConfig
+from pastel_core.synth.render import CameraRays, SceneShader, ViewRender, ViewRenderer
+from pastel_core.synth.scene import SynthScene
 
 LAYOUTS = ("dycheck", "kubric4d", "nsff", "video", "images")
 
@@ -32,6 +44,45 @@ def _open(dycheck_root: Path) -> LoadedScene:
     source = SceneSource(kind=SceneKind.DYCHECK, name=Path(dycheck_root).name, root=str(Path(dycheck_root).resolve()),
                          fingerprint="0" * 64, num_files=0, total_bytes=0)
     return load_dycheck(source, 1, ("train", "val", "beyond"))
+
+
+class _Geometry:
+    """The generated scene rebuilt from its provenance: what a view shows (depth, object ids) at any time."""
+
+    def __init__(self, dycheck_root: Path) -> None:
+        from pastel_core.synth.generate import _draw
+
+        path = layout.synth_json_path(dycheck_root)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: not a generated scene (no provenance): this export needs the "
+                                    "generator's config and seed to render the extra views")
+        provenance = json.loads(path.read_text())
+        self.cfg = SynthConfig.model_validate(provenance["config"])
+        self.scene: SynthScene = _draw(self.cfg, int(provenance["seed"]))[0]
+        self.shader = SceneShader(self.scene)
+
+    def view(self, cam_from_world: np.ndarray, K: np.ndarray, width: int, height: int, t: int,
+             colour: bool = False) -> ViewRender:
+        rays = CameraRays(torch.from_numpy(K).float(), width, height, supersample=1 if not colour else
+                          self.cfg.supersample)
+        renderer = ViewRenderer(self.shader, torch.from_numpy(cam_from_world).float(), rays,
+                                octaves=self.cfg.noise_octaves if colour else 1, chunk_rays=self.cfg.chunk_rays,
+                                colour=colour)
+        return renderer.render(t)
+
+    def moving_ids(self, view: ViewRender) -> np.ndarray:
+        """Object ids where a moving object is seen, 0 elsewhere (static objects count as background)."""
+        ids = view.object_index.numpy()
+        return np.where(self.scene.moving().numpy()[ids], ids, 0).astype(np.uint8)
+
+    def instances(self, num_frames: int) -> list[dict]:
+        """Kubric's ``instances``: objects 1..K in segmentation order, their world pose per frame."""
+        poses = self.scene.world_from_object(torch.arange(num_frames))  # [T, K, 4, 4], object 0 = the room
+        out = []
+        for k in range(1, poses.shape[1]):
+            out.append({"positions": poses[:, k, :3, 3].tolist(),
+                        "quaternions": rotmat_to_quat(poses[:, k, :3, :3]).tolist()})
+        return out
 
 
 def _kubric_camera(cam_from_world: np.ndarray) -> tuple[list[float], list[float]]:
@@ -50,8 +101,14 @@ def _kubric_K(K: np.ndarray, width: int, height: int) -> list[list[float]]:
 
 def export_kubric(dycheck_root: Path, out_dir: Path, fps: float = 24.0) -> Path:
     """``out_dir`` (named ``scn{idx:05d}``) in the GCD Kubric-4D layout: training frames as view 4,
-    every evaluation camera as another view; returns ``out_dir``."""
+    every evaluation camera as another view; returns ``out_dir``.
+
+    A generated scene (one with provenance) also gets what real Kubric-4D scenes hold: every view's depth,
+    the moving objects' ids as segmentation and the objects' poses (``instances``). Without provenance the
+    evaluation views have no depth and the segmentation is the dynamic mask (0/1).
+    """
     scene = _open(dycheck_root)
+    geometry = _Geometry(dycheck_root) if layout.synth_json_path(dycheck_root).is_file() else None
     train = scene.splits["train"]
     num_frames = max(train.time_ids) + 1
     eval_cams: dict[int, tuple[LoadedSplit, list[int]]] = {}
@@ -62,7 +119,7 @@ def export_kubric(dycheck_root: Path, out_dir: Path, fps: float = 24.0) -> Path:
     with staging_dir(out_dir) as root:
         name = Path(out_dir).name
 
-        def write_view(view: int, split: LoadedSplit, indices: list[int], depth: bool) -> None:
+        def write_view(view: int, split: LoadedSplit, indices: list[int], is_train: bool) -> None:
             poses = {split.time_ids[i]: split.cam_from_world[i] for i in indices}
             K = split.intrinsics[indices[0]]
             rays = ray_directions(torch.from_numpy(K), split.height, split.width).norm(dim=-1).numpy()
@@ -76,27 +133,45 @@ def export_kubric(dycheck_root: Path, out_dir: Path, fps: float = 24.0) -> Path:
                 t = split.time_ids[i]
                 rgba = np.concatenate([split.rgb(i), np.full((split.height, split.width, 1), 255, np.uint8)], -1)
                 write_png(kub.rgba_path(root, view, t), rgba)
-                if split.dynamic_mask is not None:
+                shown = None if geometry is None else geometry.view(split.cam_from_world[i], split.intrinsics[i],
+                                                                    split.width, split.height, t)
+                if shown is not None:
+                    write_png(kub.segmentation_path(root, view, t), geometry.moving_ids(shown))
+                elif split.dynamic_mask is not None:
                     write_png(kub.segmentation_path(root, view, t), split.dynamic_mask(i).astype(np.uint8))
-                if depth:
-                    kub.write_ball_depth(kub.depth_path(root, view, t), split.depth_m(i) * rays)
+                depth = split.depth_m(i) if is_train and split.depth_m is not None else (
+                    None if shown is None else shown.depth_m.numpy())
+                if depth is not None:
+                    kub.write_ball_depth(kub.depth_path(root, view, t), depth * rays)
             meta = {"scene": {"resolution": [split.width, split.height], "num_frames": num_frames,
                               "frame_rate": fps},
                     "camera": {"K": _kubric_K(K, split.width, split.height), "quaternions": quats,
                                "positions": positions}}
+            if geometry is not None:
+                meta["instances"] = geometry.instances(num_frames)
             write_json(root / f"{name}_p0_v{view}.json", meta)
 
-        write_view(4, train, list(range(len(train.item_ids))), depth=train.depth_m is not None)
+        write_view(4, train, list(range(len(train.item_ids))), is_train=True)
         for cam, (split, indices) in eval_cams.items():
-            write_view(view_of[cam], split, indices, depth=False)
+            write_view(view_of[cam], split, indices, is_train=False)
     return Path(out_dir)
 
 
-def export_nsff(dycheck_root: Path, out_dir: Path) -> Path:
-    """``out_dir`` in the NSFF/LLFF layout (training frames only): poses_bounds.npy, images/, motion_masks/."""
+def export_nsff(dycheck_root: Path, out_dir: Path, cameras: tuple[int, ...] = (1,)) -> Path:
+    """``out_dir`` in the NSFF/LLFF layout: poses_bounds.npy, images/, motion_masks/; for a generated scene
+    also the Nvidia release's ``mv_images/{t:05d}/cam{k:02d}.png``: the views from training frame ``k - 1``'s
+    camera at every time (the rig cameras of the Nvidia protocol)."""
     scene = _open(dycheck_root)
+    geometry = _Geometry(dycheck_root) if layout.synth_json_path(dycheck_root).is_file() else None
     train = scene.splits["train"]
     with staging_dir(out_dir) as root:
+        if geometry is not None:
+            for t in train.time_ids:
+                for k in cameras:
+                    shown = geometry.view(train.cam_from_world[k - 1], train.intrinsics[k - 1], train.width,
+                                          train.height, t, colour=True)
+                    rgb = (shown.rgb.clamp(0.0, 1.0) * 255.0).round().to(torch.uint8).numpy()
+                    write_png(root / "mv_images" / f"{t:05d}" / f"cam{k:02d}.png", rgb)
         rows = []
         for i in range(len(train.item_ids)):
             world_from_cam = np.linalg.inv(train.cam_from_world[i])

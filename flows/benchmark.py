@@ -1,6 +1,8 @@
 """``benchmark``: the nightly DyCheck / Kubric-4D benchmark.
 
-Runs a dataset with a fixed preset through ``reconstruct_dataset``, then
+Runs a dataset with a fixed preset (and the protocol and factor of the
+paper's table for it, on the table's scenes: ``jobs/benchmark.py``) through
+``reconstruct_dataset``, then
 compares the dataset means with the previous night's record and with the
 paper's table, flags regressions beyond a tolerance, writes tonight's record
 into the history folder, publishes the comparison as a Markdown artifact and
@@ -26,12 +28,16 @@ from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.benchmark import (
     DEFAULT_TOLERANCE,
     benchmark_markdown,
+    benchmark_overrides,
+    benchmark_scenes,
+    get_dataset,
     history_folder,
     make_record,
     previous_record,
 )
 from pastel_core.jobs.dataset import DatasetJobConfig
 from pastel_core.jobs.presets import preset_params
+from pastel_core.params import with_overrides
 from pastel_core.report.dataset import write_dataset_report
 from tasks.publish import artifact_key
 
@@ -48,10 +54,16 @@ def benchmark(
 ) -> BenchmarkRecord:
     """Tonight's record (also written to ``history/<dataset>-<preset>/<UTC time>.json``)."""
     logger = get_run_logger()
-    params = preset_params(preset)
+    pinned = get_dataset(dataset)
+    params = with_overrides(preset_params(preset), benchmark_overrides(pinned), origin=f"the {dataset} benchmark")
     folder = history_folder(history or Path(out) / "history", dataset, preset)
     previous = previous_record(folder)
     now = dt.datetime.now(dt.UTC)
+    scenes = benchmark_scenes(pinned, Path(root), job.only)
+    if pinned.scenes and not job.only and not scenes:
+        logger.warning("%s holds none of the %s table's scenes: running every scene, not comparable with the paper",
+                       root, dataset)
+    job = job.model_copy(update={"only": scenes})
     summary = reconstruct_dataset(root=root, out=Path(out) / "runs", store=store, params=params, job=job)
     record = make_record(dataset, preset, params.model_dump(mode="json"), pastel_core.__version__,
                          now.isoformat(timespec="seconds"), summary, previous,

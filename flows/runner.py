@@ -18,7 +18,7 @@ from pydantic import BaseModel
 
 import pastel_core
 from flows.remote_report import publish_report
-from pastel_core.artifacts.evaluate import EvaluationArtifact
+from pastel_core.artifacts.evaluate import EvaluatedAs, EvaluationArtifact
 from pastel_core.artifacts.gaussians import RenderArtifact
 from pastel_core.artifacts.models import CameraCheck, SceneArtifact
 from pastel_core.artifacts.report import RunReport, StageRecord, StageStatus
@@ -60,6 +60,7 @@ class StageRunner:
         self.until = until
         self.exports: dict[str, str] = {}
         self.camera_check: CameraCheck | None = None
+        self.evaluated_as: EvaluatedAs | None = None
         self.metrics: dict[str, float | None] = {}
         self.store = ArtifactStore(store)
         self.out_dir = Path(out_dir)
@@ -178,6 +179,7 @@ class StageRunner:
         """``OUT/metrics.md`` (the table), ``OUT/mean_metrics_dict.json`` and
         ``OUT/error_maps/<method>/<split>/*.png``."""
         self.metrics = headline_metrics(scores)
+        self.evaluated_as = scores.evaluated_as()
         atomic_write_text(self.out_dir / "metrics.md", scores.table_markdown + "\n")
         if scores.mean_metrics is not None:
             atomic_write_bytes(self.out_dir / "mean_metrics_dict.json", self.store.get_bytes(scores.mean_metrics))
@@ -195,7 +197,7 @@ class StageRunner:
             started_at=self.started_at, seconds=time.perf_counter() - self.started,
             status="failed" if failed else "completed", stages=tuple(self.records),
             params=params.model_dump(mode="json"), metrics=self.metrics, until=self.until, exports=self.exports,
-            camera_check=self.camera_check,
+            camera_check=self.camera_check, evaluated_as=self.evaluated_as,
         )
         atomic_write_text(self.out_dir / "report.json",
                           json.dumps(report.model_dump(mode="json"), indent=2, sort_keys=True))

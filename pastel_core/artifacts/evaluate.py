@@ -33,6 +33,16 @@ class SplitScore(BaseModel):
     predictions: ArtifactRef = Field(description="npy uint8 [N, H, W, 3]: the scored predictions.")
 
 
+class EvaluatedAs(BaseModel):
+    """How a run's headline metrics were measured: what a comparison with published numbers must match."""
+
+    model_config = _FROZEN
+    protocol: str = Field(description="Evaluation protocol (dycheck, kubric4d, nvidia, holdout, ...).")
+    split: str = Field(description="The split of the headline metrics (val, or beyond or holdout without one).")
+    width: int = Field(gt=0, description="Evaluated width in pixels.")
+    height: int = Field(gt=0, description="Evaluated height in pixels.")
+
+
 class EvaluationArtifact(BaseModel):
     """Metrics of a scene's evaluation views under one protocol."""
 
@@ -48,6 +58,13 @@ class EvaluationArtifact(BaseModel):
     lpips_unavailable: str | None = Field(None, description="Why LPIPS is missing (None: it was computed).")
     table_markdown: str = Field(description="The metric table, as in the paper's Table 1.")
     seconds: float = Field(ge=0, description="Wall time of the stage.")
+
+    def evaluated_as(self) -> EvaluatedAs | None:
+        """The primary method's headline split (val when scored) and its size; None when nothing was scored."""
+        own = [s for s in self.splits if s.method == self.primary]
+        first = next((s for s in own if s.split == "val"), own[0] if own else None)
+        return None if first is None else EvaluatedAs(protocol=self.protocol, split=first.split, width=first.width,
+                                                      height=first.height)
 
     def refs(self) -> list[ArtifactRef]:
         frames = [f.error_map for s in self.splits for f in s.frames]

@@ -6,6 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.artifacts.evaluate import EvaluatedAs
 from pastel_core.artifacts.models import CameraCheck
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
@@ -33,6 +34,8 @@ class SceneOutcome(BaseModel):
     metrics: Metrics = Field(default_factory=dict, description="Headline metrics (see RunReport.metrics).")
     camera_check: CameraCheck | None = Field(None, description="The self-check of the estimated cameras (see "
                                                                "RunReport.camera_check).")
+    evaluated_as: EvaluatedAs | None = Field(None, description="How the metrics were measured (see "
+                                                               "RunReport.evaluated_as).")
 
 
 class DatasetSummary(BaseModel):
@@ -84,6 +87,13 @@ class BenchmarkRecord(BaseModel):
     comparison: tuple[MetricComparison, ...] = Field(description="Each headline metric vs previous and paper.")
     previous: str | None = Field(None, description="File of the record compared against.")
     tolerance: dict[str, float] = Field(description="Allowed worsening per metric before it is a regression.")
+    paper_table: str | None = Field(None, description="The paper's table the night is compared with (None: none).")
+    protocol: str | None = Field(None, description="The evaluation protocol of that table, which the night used.")
+    resolution: tuple[int, int] | None = Field(None, description="(W, H) of that table's evaluation images.")
+    paper_scenes: tuple[str, ...] = Field((), description="The scenes of that table (empty: the root's scenes).")
+    prior_backend: str | None = Field(None, description="The generative prior the night ran with.")
+    not_comparable: tuple[str, ...] = Field(
+        (), description="Why tonight's means are not comparable with the paper's table (empty: they are).")
 
     @property
     def regressions(self) -> tuple[MetricComparison, ...]:

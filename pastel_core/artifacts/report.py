@@ -6,6 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from pastel_core.artifacts.evaluate import EvaluatedAs
 from pastel_core.artifacts.models import CameraCheck
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
@@ -65,3 +66,5 @@ class RunReport(BaseModel):
     camera_check: CameraCheck | None = Field(
         None, description="The residual-flow self-check of the estimated cameras (the estimate manifest's); "
                           "None when the cameras and depth came from the dataset.")
+    evaluated_as: EvaluatedAs | None = Field(
+        None, description="The protocol, split and image size of the headline metrics (None: not evaluated).")

@@ -78,7 +78,7 @@ def outcome_from_report(report: RunReport | None, scene: Path, run_dir: Path, se
         seconds=report.seconds, run_dir=str(run_dir), failed_stage=failed.name if failed else None,
         error=(failed.error if failed else error) if report.status == "failed" else None,
         cached_stages=sum(s.cache_hit for s in report.stages), metrics=report.metrics,
-        camera_check=report.camera_check,
+        camera_check=report.camera_check, evaluated_as=report.evaluated_as,
     )
 
 

@@ -7,18 +7,20 @@ m-prefixed ones covisibility-masked (DyCheck protocol).
 from pastel_core.artifacts.jobs import Metrics
 
 
-def _row(psnr: float, ssim: float, lpips: float, mpsnr: float | None = None, mssim: float | None = None,
+def _row(psnr: float, ssim: float | None, lpips: float, mpsnr: float | None = None, mssim: float | None = None,
          mlpips: float | None = None) -> Metrics:
-    row = {"psnr": psnr, "ssim": ssim, "lpips": lpips}
+    row = {"psnr": psnr, "lpips": lpips} | ({} if ssim is None else {"ssim": ssim})
     if mpsnr is not None:
         row |= {"mpsnr": mpsnr, "mssim": mssim, "mlpips": mlpips}
     return row
 
 
-#: Table 1 (DyCheck iPhone) and Table 2 (Kubric-4D): PASTEL's rows.
+#: PASTEL's rows of Table 1 (DyCheck iPhone), Table 2 (Kubric-4D) and the supplementary Nvidia table (NSFF
+#: scenes, DynamicNeRF's protocol: PSNR and LPIPS only), by benchmark dataset (``benchmark.DATASETS``).
 PUBLISHED: dict[str, Metrics] = {
     "dycheck": _row(18.54, 0.582, 0.335, 19.75, 0.739, 0.247),
     "kubric4d": _row(22.75, 0.733, 0.212, 24.25, 0.781, 0.149),
+    "nsff": _row(26.75, None, 0.068),
 }
 
 #: Table 4 (components) and the supplementary tables (M, L, epsilon, depth and pose noise), DyCheck.

@@ -6,8 +6,8 @@ from pathlib import Path
 
 from pastel_core.artifacts.jobs import BenchmarkRecord, DatasetSummary, SceneOutcome
 from pastel_core.evaluate.table import format_metric
+from pastel_core.jobs.benchmark import comparability_lines
 from pastel_core.jobs.dataset import HEADLINE, LOWER_IS_BETTER, camera_cell
-from pastel_core.jobs.paper import PUBLISHED
 from pastel_core.report.render import Metric, render_page
 
 
@@ -34,7 +34,8 @@ def _scene_row(o: SceneOutcome, page_dir: Path) -> dict:
 def _comparison(record: BenchmarkRecord) -> list[dict]:
     rows = []
     for c in record.comparison:
-        better = None if c.vs_paper is None else (c.vs_paper < 0) == (c.metric in LOWER_IS_BETTER)
+        better = (None if c.vs_paper is None or record.not_comparable
+                  else (c.vs_paper < 0) == (c.metric in LOWER_IS_BETTER))
         rows.append({"metric": c.metric, "current": _metric({c.metric: c.current}, c.metric),
                      "previous": format_metric(c.previous, c.metric),
                      "change": format_metric(c.change, c.metric, signed=True),
@@ -57,6 +58,6 @@ def write_dataset_report(out_dir: Path, summary: DatasetSummary, benchmark: Benc
         "mean": [_metric(summary.mean_metrics, k) for k in HEADLINE],
         "failed": [{"scene": o.scene, "stage": o.failed_stage or "", "error": o.error or ""} for o in summary.failed],
         "benchmark": benchmark, "comparison": _comparison(benchmark) if benchmark else [],
-        "published": benchmark is not None and benchmark.dataset in PUBLISHED,
+        "paper_note": comparability_lines(benchmark)[0] if benchmark else "",
     }
     return render_page("dataset.html.j2", context, out_dir / "report.html")

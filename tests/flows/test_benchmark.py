@@ -44,6 +44,9 @@ def test_second_night_compares_with_the_first(two_nights):
     assert "| psnr |" in text and "18.54" in text and "Previous:" in text
     page = (work / "out" / "report.html").read_text()
     assert "Benchmark dycheck (smoke)" in page and ">18.54<" in page and "Previous record" in page
+    # A 32x24 synthetic scene beside DyCheck's published numbers: said to be not comparable, and why.
+    assert any("evaluated at 32x24, the table at 360x480" in r for r in second.not_comparable)
+    assert "**Not comparable with the paper's table:**" in text and 'id="not-comparable"' in page
     assert f'href="runs/{second.summary.scenes[0].scene}/report.html"' in page
     assert (work / "out" / "runs" / "report.html").is_file()  # the dataset job's own page
 

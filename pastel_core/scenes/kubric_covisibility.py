@@ -5,7 +5,7 @@ of the ``S`` training frames see it, and decides "sees" with optical flow and
 a forward-backward check. Kubric-4D ships what that flow estimates: every
 view's depth, the instance segmentation and every object's pose per frame
 (the metadata's ``instances``). So here "sees" is geometric
-(``evaluate/covisibility.py``):
+(``geometry/covisibility.py``):
 
 * a pixel of an evaluation view at time ``t`` is lifted to 3D with that
   view's z-depth;
@@ -26,8 +26,8 @@ import torch
 from jaxtyping import Float, Int
 from torch import Tensor
 
-from pastel_core.evaluate.covisibility import count_seen, covisible_threshold
 from pastel_core.geometry.camera import backproject_depth
+from pastel_core.geometry.covisibility import count_seen, covisible_threshold
 from pastel_core.geometry.se3 import make_transform, quat_to_rotmat, se3_inverse
 
 _F64 = torch.float64

@@ -5,7 +5,7 @@ point on its object. Training frame ``s`` "sees" it if, moved to time ``s``
 with its object's rigid motion and projected into training camera ``s`` (at
 1x), it lands inside the image, in front of the camera, and its z agrees with
 that frame's z-depth map at the nearest pixel within a relative tolerance.
-DyCheck's rule (``evaluate/covisibility.py``) then marks a pixel covisible
+DyCheck's rule (``geometry/covisibility.py``) then marks a pixel covisible
 unless at most ``max(5, int(0.1 S))`` of the ``S`` training frames see it;
 "unseen" pixels are those no training frame sees.
 
@@ -18,7 +18,7 @@ import torch
 from jaxtyping import Float, Int
 from torch import Tensor
 
-from pastel_core.evaluate.covisibility import count_seen
+from pastel_core.geometry.covisibility import count_seen
 from pastel_core.synth.render import CameraRays, SceneShader, ViewRenderer
 
 

@@ -20,11 +20,11 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
-from pastel_core.evaluate.covisibility import covisibility_masks
 from pastel_core.fileio import dycheck_writer as writer
 from pastel_core.fileio.dycheck_layout import item_id
 from pastel_core.geometry.camera import scale_intrinsics, scaled_image_size
 from pastel_core.geometry.conventions import SYNTH_WORLD_UP
+from pastel_core.geometry.covisibility import covisibility_masks
 from pastel_core.geometry.se3 import camera_centers
 from pastel_core.synth.cameras import CameraRig, build_rig
 from pastel_core.synth.config import SceneShape, SynthConfig, SynthPreset, presets

@@ -90,7 +90,7 @@ def test_metric_values_are_those_of_report_json(tiny_cli_run):
     means = {(s["method"], s["split"], k): v for s in evaluation["splits"] for k, v in s["mean"].items()}
     shown = {(s["method"], s["split"], k) for s in evaluation["splits"] for _, k in SPLIT_COLUMNS[s["split"]]
              if k in s["mean"]}
-    assert len(cells) == len(shown) == 3 * (6 + 6)  # three methods, val and beyond
+    assert len(cells) == len(shown) == 4 * (6 + 6)  # four methods, val and beyond
     for cell in cells:
         value = means[cell["method"], cell["split"], cell["data-metric"]]
         assert cell["shown"] == format_metric(value, cell["data-metric"])

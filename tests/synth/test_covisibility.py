@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from pastel_core.evaluate.covisibility import count_seen, covisibility_masks, covisible_threshold
 from pastel_core.fileio import dycheck_layout as layout
 from pastel_core.fileio.images import read_png
 from pastel_core.geometry.camera import intrinsics_matrix, scale_intrinsics
+from pastel_core.geometry.covisibility import count_seen, covisibility_masks, covisible_threshold
 from pastel_core.geometry.se3 import make_transform
 from pastel_core.synth import SynthPreset, presets
 from pastel_core.synth.covisibility import EvalCovisibility

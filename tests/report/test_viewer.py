@@ -194,14 +194,18 @@ def test_every_camera_button_lands_on_its_camera(viewer):
             assert state["frame"] == entry["frame"], (kind, i)
     first = meta["trajectories"][0]
     page.click("[data-trajectory='0']")  # it plays: each state is at the step it names
-    for _ in range(3):
-        page.wait_for_timeout(150)
+    reached = 1
+    for _ in range(100):  # animation frames come late on a loaded machine: look for up to 10 s
+        page.wait_for_timeout(100)
         state = page.evaluate("pastelViewer.state()")
         step = re.fullmatch(r"trajectory 0(?:, step (\d+) of \d+)?", state["at"])
         assert step, state["at"]
         np.testing.assert_allclose(state["cam_from_world"],
                                    first["steps"][int(step[1] or 1) - 1]["cam_from_world"], atol=1e-12)
-    assert int(step[1]) > 1  # it moved along the trajectory
+        reached = max(reached, int(step[1] or 1))
+        if reached > 2:
+            break
+    assert reached > 2  # it moved along the trajectory
     page.click("#viewer-play")  # pause
     assert not problems, problems
 

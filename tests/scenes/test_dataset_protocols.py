@@ -145,3 +145,29 @@ def test_each_dataset_gets_its_own_protocol(exported, tiny_ingested, tmp_path):
     assert scene.source.kind is SceneKind.KUBRIC4D and resolve_protocol("auto", scene) == "kubric4d"
     assert resolve_protocol("auto", tiny_ingested[0]) == "dycheck"
     assert resolve_protocol("som", scene) == "som"
+
+
+@pytest.mark.parametrize("layout", ["kubric4d", "nsff"])
+def test_another_methods_predictions_are_scored_under_the_datasets_protocol(exported, layout, tmp_path):
+    """``pastel eval``'s path on each layout: noise of +-8 levels scores the PSNR it implies, full-image and
+    (Kubric-4D) over the covisible pixels."""
+    from pastel_core.evaluate.folder import evaluate_folder
+    from pastel_core.evaluate.stage import EvaluateConfig
+
+    scene, store = _ingest(exported[layout], tmp_path, factor=1)
+    val = scene.splits["val"]
+    rng = np.random.default_rng(0)
+    truth = store.get_array(val.rgb).astype(int)
+    noisy = np.clip(truth + rng.integers(-8, 9, size=truth.shape), 0, 255).astype(np.uint8)
+    preds = tmp_path / "preds"
+    for item, image in zip(val.item_ids, noisy, strict=True):
+        write_png(preds / f"{item}.png", image)
+    result = evaluate_folder(preds, scene, "val", EvaluateConfig(), store)
+    clipped = ((noisy.astype(int) - truth) ** 2).mean()  # clipping at 0 and 255 lowers (17^2 - 1) / 12 = 24
+    expected = 10 * np.log10(255**2 / clipped)
+    assert result["protocol"] == {"kubric4d": "kubric4d", "nsff": "nvidia"}[layout]
+    assert result["mean"]["psnr"] == pytest.approx(expected, abs=0.3)
+    if layout == "kubric4d":
+        assert result["mean"]["mpsnr"] == pytest.approx(expected, abs=0.5)
+    else:
+        assert "mpsnr" not in result["mean"]

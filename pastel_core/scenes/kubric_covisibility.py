@@ -19,6 +19,12 @@ view's depth, the instance segmentation and every object's pose per frame
 
 A pixel without depth is not covisible. An object id without an entry in
 ``instances`` is an error: its motion is unknown.
+
+Kubric-4D's cameras are static, so a background pixel of one view shows the
+same static point at every time: its count is computed once per view and
+reused, and only the object pixels are counted per time. At 576x384 against
+60 training frames on 2 cores, a view's first frame took 0.69 s and each
+later one 0.034 s (0.67-0.72 s each without the reuse).
 """
 
 import numpy as np
@@ -62,6 +68,8 @@ class KubricCovisibility:
         self.K_train, self.train_depth_m, self.rel_tol = K_train, train_depth_m, rel_tol
         self.train_times = torch.as_tensor(train_times)
         self.world_from_object = world_from_object.to(_F64)
+        # (camera, intrinsics, size) -> per-pixel counts of the background, -1 where not yet counted
+        self._background: dict[bytes, Tensor] = {}
 
     @property
     def num_train(self) -> int:
@@ -80,11 +88,16 @@ class KubricCovisibility:
         valid = depth_m.reshape(-1) > 0
         counts = torch.zeros(flat_ids.shape[0], dtype=torch.long)
         num_objects = self.world_from_object.shape[1]
+        key = cam_from_world.to(_F64).numpy().tobytes() + K.to(_F64).numpy().tobytes() + bytes(str(ids.shape), "ascii")
+        known = self._background.setdefault(key, torch.full_like(counts, -1))
         for obj in torch.unique(flat_ids[valid]).tolist():
             sel = valid & (flat_ids == obj)
             if obj == 0:
-                counts[sel] = count_seen(points[sel], self.train_cam_from_world, self.K_train, self.train_depth_m,
-                                         self.rel_tol)
+                todo = sel & (known < 0)
+                if todo.any():
+                    known[todo] = count_seen(points[todo], self.train_cam_from_world, self.K_train,
+                                             self.train_depth_m, self.rel_tol)
+                counts[sel] = known[sel]
                 continue
             if obj > num_objects:
                 raise ValueError(f"segmentation id {obj} but the metadata lists {num_objects} instances")

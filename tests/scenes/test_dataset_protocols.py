@@ -78,6 +78,13 @@ def test_a_moving_object_is_seen_where_it_has_moved_to():
     covisible = KubricCovisibility(cams, K, depth, list(range(num)), poses).covisible(torch.eye(4), K, depth[t],
                                                                                        ids, t)
     assert covisible[on_square.numpy()].all()
+    # The background's counts, kept from the first time, are those a fresh count of another time gives.
+    ids_later = torch.from_numpy((depth[8].numpy() == 4.0).astype(np.int64))
+    reused = KubricCovisibility(cams, K, depth, list(range(num)), poses)
+    reused.counts(torch.eye(4), K, depth[t], ids, t)
+    fresh = KubricCovisibility(cams, K, depth, list(range(num)), poses)
+    assert torch.equal(reused.counts(torch.eye(4), K, depth[8], ids_later, 8),
+                       fresh.counts(torch.eye(4), K, depth[8], ids_later, 8))
 
 
 def test_kubric_covisibility_matches_the_generators_masks(exported, tiny_scene, tmp_path):

@@ -17,7 +17,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from pastel_core.artifacts.jobs import BenchmarkRecord, DatasetSummary, MetricComparison, Metrics
+from pastel_core.artifacts.jobs import BenchmarkRecord, DatasetSummary, MetricComparison, Metrics, SceneStatus
 from pastel_core.errors import ArtifactError
 from pastel_core.evaluate.protocols import get_protocol
 from pastel_core.evaluate.table import format_metric
@@ -96,7 +96,7 @@ def not_comparable(dataset: BenchmarkDataset, summary: DatasetSummary) -> tuple[
     protocol = get_protocol(dataset.protocol)
     for o in summary.scenes:
         facts = o.evaluated_as
-        if o.status.value != "completed" or facts is None:
+        if o.status is not SceneStatus.COMPLETED or facts is None:
             continue
         if facts.protocol != protocol.name:
             reasons.append(f"{o.scene} was scored under the {facts.protocol} protocol, the table under "

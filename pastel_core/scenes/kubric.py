@@ -95,25 +95,24 @@ def _view_split(root: Path, name: str, views: list[int], factor: int, times_of) 
     def depth(i):
         return resize_depth(full_depth(i), wh)
 
+    def segmentation(i):
+        return kub.read_segmentation(kub.segmentation_path(root, cams[i], times[i]), wh_full)
+
     def ids(i):
-        segm = kub.read_segmentation(kub.segmentation_path(root, cams[i], times[i]), wh_full)
+        segm = segmentation(i)
         return segm if wh == wh_full else cv2.resize(segm, wh, interpolation=cv2.INTER_NEAREST)
 
     def moving(i):
-        segm = kub.read_segmentation(kub.segmentation_path(root, cams[i], times[i]), wh_full)
-        return resize_mask(segm > 0, wh)
+        return resize_mask(segmentation(i) > 0, wh)
 
+    has = lambda path_of: all(path_of(root, c, t).is_file() for c, t in zip(cams, times, strict=True))  # noqa: E731
+    has_depth, has_segmentation = has(kub.depth_path), has(kub.segmentation_path)
     return _Views(LoadedSplit(
         name=name, item_ids=tuple(items), time_ids=tuple(times), camera_ids=tuple(cams), width=width,
         height=height, cam_from_world=np.stack(poses), intrinsics=Ks_arr, rgb=rgb,
-        depth_m=depth if name == "train" and _has(root, kub.depth_path, cams, times) else None,
-        dynamic_mask=moving if _has(root, kub.segmentation_path, cams, times) else None,
-    ), depth if _has(root, kub.depth_path, cams, times) else None,
-        ids if _has(root, kub.segmentation_path, cams, times) else None, full_depth, float(factor))
-
-
-def _has(root: Path, path_of, cams: list[int], times: list[int]) -> bool:
-    return all(path_of(root, c, t).is_file() for c, t in zip(cams, times, strict=True))
+        depth_m=depth if name == "train" and has_depth else None,
+        dynamic_mask=moving if has_segmentation else None,
+    ), depth if has_depth else None, ids if has_segmentation else None, full_depth, float(factor))
 
 
 def _with_covisibility(root: Path, train: _Views, val: _Views, meta: kub.KubricViewMeta) -> LoadedSplit:

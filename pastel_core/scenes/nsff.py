@@ -40,13 +40,14 @@ class NsffConfig(BaseModel):
 
 def _multiview_split(root: Path, train: LoadedSplit, cameras: tuple[int, ...]) -> LoadedSplit | None:
     """The rig cameras at every time ``mv_images/`` holds, or None when it holds none of them."""
-    items, times, cams = [], [], []
+    items, times, cams, files = [], [], [], []
     for t in llff.multiview_times(root):
         for k in cameras:
-            if t < len(train.item_ids) and llff.multiview_image(root, t, k) is not None:
+            if t < len(train.item_ids) and (path := llff.multiview_image(root, t, k)) is not None:
                 items.append(f"cam{k:02d}_{t:05d}")
                 times.append(t)
                 cams.append(k)
+                files.append(path)
     if not items:
         return None
     too_many = [k for k in cameras if k > len(train.item_ids)]
@@ -56,7 +57,7 @@ def _multiview_split(root: Path, train: LoadedSplit, cameras: tuple[int, ...]) -
     wh = (train.width, train.height)
 
     def rgb(i):
-        return resize_rgb(read_scene_rgb(llff.multiview_image(root, times[i], cams[i])), wh)
+        return resize_rgb(read_scene_rgb(files[i]), wh)
 
     poses = np.stack([train.cam_from_world[k - 1] for k in cams])
     Ks = np.stack([train.intrinsics[k - 1] for k in cams])

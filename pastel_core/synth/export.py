@@ -34,6 +34,7 @@ from pastel_core.geometry.se3 import rotmat_to_quat, se3_inverse
 from pastel_core.scenes.dycheck import load_dycheck
 from pastel_core.scenes.frames import LoadedScene, LoadedSplit
 from pastel_core.synth.config import SynthConfig
+from pastel_core.synth.generate import _draw, _to_u8
 from pastel_core.synth.render import CameraRays, SceneShader, ViewRender, ViewRenderer
 from pastel_core.synth.scene import SynthScene
 
@@ -49,17 +50,16 @@ def _open(dycheck_root: Path) -> LoadedScene:
 class _Geometry:
     """The generated scene rebuilt from its provenance: what a view shows (depth, object ids) at any time."""
 
-    def __init__(self, dycheck_root: Path) -> None:
-        from pastel_core.synth.generate import _draw
-
-        path = layout.synth_json_path(dycheck_root)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: not a generated scene (no provenance): this export needs the "
-                                    "generator's config and seed to render the extra views")
-        provenance = json.loads(path.read_text())
+    def __init__(self, provenance: dict) -> None:
         self.cfg = SynthConfig.model_validate(provenance["config"])
         self.scene: SynthScene = _draw(self.cfg, int(provenance["seed"]))[0]
         self.shader = SceneShader(self.scene)
+
+    @staticmethod
+    def of(dycheck_root: Path) -> "_Geometry | None":
+        """The scene's geometry, or None when it has no provenance (not a generated scene)."""
+        path = layout.synth_json_path(dycheck_root)
+        return _Geometry(json.loads(path.read_text())) if path.is_file() else None
 
     def view(self, cam_from_world: np.ndarray, K: np.ndarray, width: int, height: int, t: int,
              colour: bool = False) -> ViewRender:
@@ -108,7 +108,7 @@ def export_kubric(dycheck_root: Path, out_dir: Path, fps: float = 24.0) -> Path:
     evaluation views have no depth and the segmentation is the dynamic mask (0/1).
     """
     scene = _open(dycheck_root)
-    geometry = _Geometry(dycheck_root) if layout.synth_json_path(dycheck_root).is_file() else None
+    geometry = _Geometry.of(dycheck_root)
     train = scene.splits["train"]
     num_frames = max(train.time_ids) + 1
     eval_cams: dict[int, tuple[LoadedSplit, list[int]]] = {}
@@ -162,16 +162,16 @@ def export_nsff(dycheck_root: Path, out_dir: Path, cameras: tuple[int, ...] = (1
     also the Nvidia release's ``mv_images/{t:05d}/cam{k:02d}.png``: the views from training frame ``k - 1``'s
     camera at every time (the rig cameras of the Nvidia protocol)."""
     scene = _open(dycheck_root)
-    geometry = _Geometry(dycheck_root) if layout.synth_json_path(dycheck_root).is_file() else None
+    geometry = _Geometry.of(dycheck_root)
     train = scene.splits["train"]
     with staging_dir(out_dir) as root:
         if geometry is not None:
+
             for t in train.time_ids:
                 for k in cameras:
                     shown = geometry.view(train.cam_from_world[k - 1], train.intrinsics[k - 1], train.width,
                                           train.height, t, colour=True)
-                    rgb = (shown.rgb.clamp(0.0, 1.0) * 255.0).round().to(torch.uint8).numpy()
-                    write_png(root / "mv_images" / f"{t:05d}" / f"cam{k:02d}.png", rgb)
+                    write_png(root / "mv_images" / f"{t:05d}" / f"cam{k:02d}.png", _to_u8(shown.rgb))
         rows = []
         for i in range(len(train.item_ids)):
             world_from_cam = np.linalg.inv(train.cam_from_world[i])

@@ -8,7 +8,9 @@
   sparse-point scale (target < 5%);
 * dynamic masks: IoU against the true masks (target > 0.75), with the true
   depth and poses, and with the SfM poses scaled to the true depth (the
-  offline chain on a scene that ships depth, like Kubric-4D).
+  offline chain on a scene that ships depth, like Kubric-4D), and from the
+  plane sweep's depth and the SfM cameras (one round), per frame and pooled
+  along the flow's tracks (``mask_tracks.py``).
 """
 
 import tempfile
@@ -22,6 +24,7 @@ from pastel_core.errors import StageError
 from pastel_core.estimate.accuracy import depth_abs_rel, iou, trajectory_error
 from pastel_core.estimate.depth import PlaneSweepConfig, multiview_depth
 from pastel_core.estimate.flow import DisFlow
+from pastel_core.estimate.mask_tracks import pool_along_tracks
 from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import ColmapConfig, estimate_poses
 from pastel_core.scenes.dycheck import load_dycheck
@@ -74,6 +77,12 @@ def bench_estimate(scene: Path | None = None, factor: int = 1) -> dict:
                        "abs_rel_moving": depth_abs_rel(estimated_depth, depth, truth_mask, scale),
                        "confident_fraction": float(confident.mean()),
                        "seconds_per_frame": (time.perf_counter() - start) / n}
+    per_frame = dynamic_masks(rgb, estimated_depth, sfm.intrinsics, sfm.cam_from_world, DisFlow(),
+                              depth_tolerance=1.0, segment_fraction=0.0)
+    start = time.perf_counter()
+    pooled = pool_along_tracks(per_frame, rgb, DisFlow())
+    result["masks"].update(iou_estimated_per_frame=iou(per_frame, truth_mask), iou_estimated_tracks=iou(
+        pooled, truth_mask), tracks_seconds_per_frame=(time.perf_counter() - start) / n)
     result["poses"] = {"registered": sfm.num_registered, "points": sfm.num_points,
                        "reprojection_px": sfm.reprojection_px, "ate_m": err.ate_rms, "path_m": err.path_length,
                        "ate_fraction": err.ate_fraction, "relative_rotation_deg": err.rotation_deg,

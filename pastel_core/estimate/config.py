@@ -45,6 +45,15 @@ class EstimateConfig(BaseModel):
                                                                       "fraction of moving pixels are moving "
                                                                       "(0 = a closing instead); not with "
                                                                       "plane-sweep depth, whose segments leak.")
+    mask_track_window: int = Field(8, ge=0, description="With estimated depth, the per-frame masks are pooled "
+                                                        "along each pixel's flow track through up to this many "
+                                                        "frames each way (mask_tracks.py; 0 = not pooled).")
+    mask_track_fraction: float = Field(0.3, gt=0, le=1, description="... and a pixel is moving when at least "
+                                                                    "this fraction of its track's frames hold it "
+                                                                    "moving.")
+    mask_colour_segment_scale: float = Field(25.0, ge=0, description="... then each colour segment of this "
+                                                                     "Felzenszwalb scale takes its pixels' "
+                                                                     "majority label (0 = not snapped).")
     mask_rounds: int = Field(2, ge=1, le=5, description="Rounds of SfM, depth and masks when all three are "
                                                         "estimated: from the second on, SfM keeps its features "
                                                         "off the previous round's moving regions.")

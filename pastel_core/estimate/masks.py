@@ -47,15 +47,19 @@ Measured on the ``demo`` scene at 1x (DIS; IoU against the true masks):
 | estimated (SfM, plane sweep), one round | 48 | 0.22 | 0.70 (e = 1, closing; 0.36 with e = 0.3 and depth segments) |
 
 The estimate stage's second round (SfM with its features off these masks)
-takes the estimated rows to 0.51 and 0.71 (docs/inputs.md).
+took the estimated rows to 0.52 and 0.72; pooling the estimated masks along
+the flow's tracks and snapping them to colour segments (``mask_tracks.py``)
+takes them to 0.81 and 0.81 (docs/inputs.md).
 
 With learned depth (not measured: no weights here) the stage uses e = 1 and
 the depth segments.
 
-What the estimated chain still misses is motion along the epipolar lines
-that the plane sweep's depth explains away: an object moving at a steady
-velocity beside a steadily moving camera looks like a static one at another
-depth, to any multi-view test. A monocular depth prior (``estimate.depth=
+What the per-frame test misses is motion along the epipolar lines that the
+plane sweep's depth explains away: an object moving at a steady velocity
+beside a steadily moving camera looks like a static one at another depth, to
+any multi-view test. The tracks carry the evidence of the frames where the
+motion leaves the epipolar lines to those where it does not; an object that
+never leaves them stays unseen. A monocular depth prior (``estimate.depth=
 learned``) is what breaks that ambiguity.
 """
 

@@ -26,6 +26,7 @@ from pastel_core.estimate.focal import (
     subset_focals,
 )
 from pastel_core.estimate.learned_depth import LearnedDepth, align_video, metric_scale
+from pastel_core.estimate.mask_tracks import pool_along_tracks
 from pastel_core.estimate.masks import dynamic_masks
 from pastel_core.estimate.poses import PoseResult, estimate_poses
 from pastel_core.fileio.store import ArtifactStore
@@ -186,14 +187,20 @@ def resolve_masks(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStor
     if not masks_wanted(scene, cfg):
         return None
     estimated_depth = "depth_m" in est.updates
+    flow = make_flow(cfg.flow, cfg.weights_dir)
     masks = dynamic_masks(rgb, np.asarray(store.get_array(est.ref(scene, "depth_m"), mmap=True)),
                           store.get_array(est.ref(scene, "intrinsics")),
-                          store.get_array(est.ref(scene, "cam_from_world")), make_flow(cfg.flow, cfg.weights_dir),
+                          store.get_array(est.ref(scene, "cam_from_world")), flow,
                           gaps=cfg.mask_gaps, tau_px=cfg.mask_tau_px, tau_rel=cfg.mask_tau_rel,
                           depth_tolerance=cfg.mask_estimated_depth_tolerance if estimated_depth
                           else cfg.mask_depth_tolerance,
                           segment_fraction=0.0 if est.swept else cfg.mask_segment_fraction, progress=progress)
-    est.updates["dynamic_mask"] = store.put_array(masks, "dynamic mask bool [N, H, W], True = moving object "
-                                                         f"(flow '{cfg.flow}' vs camera motion)")
+    how = f"flow '{cfg.flow}' vs camera motion"
+    if estimated_depth and cfg.mask_track_window > 0:
+        # estimated depth hides the motion along the epipolar lines: carry each point's evidence along its track
+        masks = pool_along_tracks(masks, rgb, flow, cfg.mask_track_window, cfg.mask_track_fraction,
+                                  colour_scale=cfg.mask_colour_segment_scale)
+        how += f", pooled along tracks of {cfg.mask_track_window} frames each way"
+    est.updates["dynamic_mask"] = store.put_array(masks, f"dynamic mask bool [N, H, W], True = moving object ({how})")
     est.estimated["dynamic_mask"] = f"flow-{cfg.flow}"
     return masks

@@ -67,6 +67,7 @@ def test_bench_estimate_on_the_tiny_scene(tiny_scene):
     assert out["frames"] == 12 and 0 <= out["masks"]["iou_true_poses"] <= 1
     assert out["poses"]["registered"] >= 8 and out["poses"]["ate_fraction"] >= 0  # 64x48 upsampled x8 for SIFT
     assert out["depth"]["abs_rel_static"] >= 0 and set(out["meets"]) == {"ate", "depth", "mask_iou"}
+    assert 0 <= out["masks"]["iou_estimated_per_frame"] <= 1 and 0 <= out["masks"]["iou_estimated_tracks"] <= 1
 
 
 def test_the_planner_adds_more_coverage_than_both_baselines_on_the_tiny_scene(tiny_scene, tmp_path):

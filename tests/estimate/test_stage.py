@@ -99,8 +99,7 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     scale = float(np.median(truth[ok] / depth[ok]))  # median scaling: the estimate's unit is arbitrary
     assert depth_abs_rel(depth, truth, static, scale=scale) < 0.2  # 12.7% after one round, 4.7% after two
     masks = store.get_array(train.dynamic_mask)
-    # what holds today (the IoU itself: the strict xfail below) is that they do not flag the static room wholesale
-    assert masks.shape == (16, 120, 160) and masks.mean() < 0.2
+    assert masks.shape == (16, 120, 160) and masks.mean() < 0.2  # the IoU: test_fully_estimated_masks_find_...
 
 
 @pytest.mark.e2e  # reads estimated_video (SfM, depth and masks of a 16-frame clip)
@@ -119,15 +118,20 @@ def test_fully_estimated_masks_tolerate_the_estimated_depth(estimated_video, dem
 
 
 @pytest.mark.e2e  # reads estimated_video
-@pytest.mark.xfail(strict=True, reason="from estimated depth and poses the masks miss half the moving pixels of a "
-                                        "16-frame clip (IoU 0.46; 0.52 after two rounds): motion along the epipolar "
-                                        "lines is explained away by the plane sweep's depth; docs/inputs.md")
 def test_fully_estimated_masks_find_the_moving_object(estimated_video, demo_train):
-    """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth. Strict: when the
-    chain improves enough, this test fails until the xfail is removed."""
+    """The target for the fully estimated chain: mask IoU >= 0.6 against the ground truth on a 16-frame clip.
+    Per frame the masks miss about half the moving pixels (motion along the epipolar lines is explained away
+    by the plane sweep's depth); pooled along the flow's tracks and snapped to colour segments they find most
+    of them (docs/inputs.md)."""
     _, out, store = estimated_video
-    masks = store.get_array(rejoin_holdout(out, store).dynamic_mask)
-    assert iou(masks, demo_train["mask"][:16]) >= 0.6
+    train, truth = rejoin_holdout(out, store), demo_train["mask"][:16]
+    masks = store.get_array(train.dynamic_mask)
+    assert iou(masks, truth) >= 0.6
+    cfg = EstimateConfig()
+    per_frame = dynamic_masks(store.get_array(train.rgb), store.get_array(train.depth_m),
+                              store.get_array(train.intrinsics), store.get_array(train.cam_from_world), DisFlow(),
+                              depth_tolerance=cfg.mask_estimated_depth_tolerance, segment_fraction=0.0)
+    assert iou(masks, truth) > iou(per_frame, truth) + 0.1  # what the tracks add
 
 
 def test_dataset_masks_required_but_absent(demo_train, tmp_path):

@@ -30,6 +30,11 @@ Each column is one run of the whole estimate stage (two rounds): the better firs
 second round's cameras and depth. On the 48 frames, Felzenszwalb scales of 10 to 50 with segments of 5 to 10
 pixels gave 0.80-0.82 on the same tracked masks, and 0.76-0.79 on the 16.
 
+Three other scenes of the ``demo`` preset as image sequences, 32 frames each, one stage run with pooling and
+one without (the default settings otherwise): ``room`` (seed 1) 0.70 -> 0.83, ``orbit`` (seed 2) 0.48 ->
+0.65, ``tabletop`` (seed 3) 0.46 -> 0.65. Recall rises to 0.93-0.98 on all three, and precision with it
+(0.52-0.72 -> 0.66-0.84): a false detection that no other frame confirms is dropped.
+
 With the dataset's depth and cameras the per-frame masks are already right (IoU 0.97-0.99) and pooling them
 along tracks costs 0.08-0.1 (tracks that drift across an object's edge for a frame or two carry its label
 with them), so the estimate stage pools only masks made from estimated depth. Most of what is left is at
@@ -37,7 +42,10 @@ the objects' edges: before the colour snap, 78% of the wrong pixels of the 48-fr
 a true edge.
 
 Cost: two extra flows per frame (consecutive frames, both ways), ``4 window`` remaps of the frame per frame
-and one segmentation (20 ms at 160x120); only the flows within ``window`` frames of the current one are kept.
+and one segmentation; only the flows within ``window`` frames of the current one are kept. Measured on 48
+frames of a real clip at 480x270 (one run, 2 cores, sgemm 93 GFLOP/s in the same run): 244 ms per frame, of
+which the segmentation took 168 ms and each flow 12 ms. At 160x120 (whose flows DIS computes upsampled to
+640x480) it took 71 ms per frame, on the same machine under load.
 """
 
 import cv2

@@ -196,11 +196,12 @@ def resolve_masks(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStor
                           else cfg.mask_depth_tolerance,
                           segment_fraction=0.0 if est.swept else cfg.mask_segment_fraction, progress=progress)
     how = f"flow '{cfg.flow}' vs camera motion"
-    if estimated_depth and cfg.mask_track_window > 0:
+    pooled = estimated_depth and cfg.mask_track_window > 0
+    if pooled:
         # estimated depth hides the motion along the epipolar lines: carry each point's evidence along its track
         masks = pool_along_tracks(masks, rgb, flow, cfg.mask_track_window, cfg.mask_track_fraction,
                                   colour_scale=cfg.mask_colour_segment_scale)
         how += f", pooled along tracks of {cfg.mask_track_window} frames each way"
     est.updates["dynamic_mask"] = store.put_array(masks, f"dynamic mask bool [N, H, W], True = moving object ({how})")
-    est.estimated["dynamic_mask"] = f"flow-{cfg.flow}"
+    est.estimated["dynamic_mask"] = f"flow-{cfg.flow}" + (", along tracks" if pooled else "")
     return masks

@@ -76,7 +76,7 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     # the clip's self-calibrated focal length is 15% too long (174.8 px, true 152) with SfM's features on the
     # moving objects (3.5% once a second round keeps them off the first round's masks); the even and the odd
     # frames alone disagree by 10.6%, so the check does not confirm it (docs/inputs.md)
-    assert out.estimated["dynamic_mask"] == "flow-dis"
+    assert out.estimated["dynamic_mask"] == "flow-dis, along tracks"  # from estimated depth: pooled
     focal = out.focal_check
     assert not focal.confident and focal.spread > 0.05
     assert focal.used == "self-calibrated" and out.estimated["intrinsics"].startswith("colmap (not confirmed")
@@ -150,7 +150,7 @@ def test_a_second_round_with_sfm_features_off_the_moving_regions_improves_the_ca
     round's masks (docs/inputs.md: ATE 0.99% -> 0.33% of the path, focal error 15% -> 3.5%)."""
     scene, once, store = estimated_video
     twice = estimate_stage(scene, EstimateConfig(), HoldoutConfig(every=8), store)
-    assert twice.estimated["dynamic_mask"] == "flow-dis (2 rounds with SfM)"
+    assert twice.estimated["dynamic_mask"] == "flow-dis, along tracks (2 rounds with SfM)"
     assert twice.estimated["poses"].endswith("SfM features off the moving regions of round 1")
     truth = demo_train["cam_from_world"][:16]
     errors = {}

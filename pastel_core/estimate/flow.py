@@ -87,6 +87,25 @@ class RaftFlow:
         return flow[0, :, :height, :width].permute(1, 2, 0).cpu().numpy().astype(np.float32)
 
 
+class FlowPairs:
+    """The flows between frames of one clip, each pair computed once and kept until ``release_below``."""
+
+    def __init__(self, rgb: np.ndarray, flow_fn) -> None:
+        self._rgb, self._flow_fn = rgb, flow_fn
+        self._flows: dict[tuple[int, int], np.ndarray] = {}
+
+    def __call__(self, a: int, b: int) -> np.ndarray:
+        """``[H, W, 2]`` float32 flow from frame a to frame b."""
+        if (a, b) not in self._flows:
+            self._flows[(a, b)] = self._flow_fn(self._rgb[a], self._rgb[b])
+        return self._flows[(a, b)]
+
+    def release_below(self, frame: int) -> None:
+        """Forget the pairs whose frames all lie before ``frame``."""
+        for key in [k for k in self._flows if max(k) < frame]:
+            del self._flows[key]
+
+
 def make_flow(name: str, weights_dir: Path | None = None, device: str = "cpu"):
     if name == "dis":
         return DisFlow()

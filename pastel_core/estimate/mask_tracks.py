@@ -52,22 +52,17 @@ import cv2
 import numpy as np
 from skimage.segmentation import felzenszwalb
 
+from pastel_core.estimate.flow import FlowPairs
 from pastel_core.estimate.masks import forward_backward_ok
 
 
-class _ConsecutiveFlows:
-    """Flows between consecutive frames and their forward-backward checks, computed once, released when no
-    later frame's tracks can reach them."""
+class _CheckedFlows:
+    """Flows between consecutive frames with their forward-backward checks, each computed once, released when
+    no later frame's tracks can reach them."""
 
     def __init__(self, rgb: np.ndarray, flow_fn) -> None:
-        self._rgb, self._flow_fn = rgb, flow_fn
-        self._raw: dict[tuple[int, int], np.ndarray] = {}
+        self._flow = FlowPairs(rgb, flow_fn)
         self._checked: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-    def _flow(self, a: int, b: int) -> np.ndarray:
-        if (a, b) not in self._raw:
-            self._raw[(a, b)] = self._flow_fn(self._rgb[a], self._rgb[b])
-        return self._raw[(a, b)]
 
     def __call__(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
         """``(flow [H, W, 2] float32, ok [H, W] uint8)`` from frame a to frame b."""
@@ -77,9 +72,9 @@ class _ConsecutiveFlows:
         return self._checked[(a, b)]
 
     def release_below(self, frame: int) -> None:
-        for store in (self._raw, self._checked):
-            for key in [k for k in store if max(k) < frame]:
-                del store[key]
+        self._flow.release_below(frame)
+        for key in [k for k in self._checked if max(k) < frame]:
+            del self._checked[key]
 
 
 def snap_to_colour_segments(mask: np.ndarray, rgb: np.ndarray, scale: float = 25.0, min_px: int = 10) -> np.ndarray:
@@ -91,8 +86,7 @@ def snap_to_colour_segments(mask: np.ndarray, rgb: np.ndarray, scale: float = 25
 
 
 def pool_along_tracks(masks: np.ndarray, rgb: np.ndarray, flow_fn, window: int = 8, fraction: float = 0.3,
-                      opening_px: int = 3, colour_scale: float = 25.0, colour_min_px: int = 10,
-                      progress=None) -> np.ndarray:
+                      opening_px: int = 3, colour_scale: float = 25.0, colour_min_px: int = 10) -> np.ndarray:
     """Bool ``[T, H, W]``: ``masks [T, H, W]`` (True = moving) voted along the tracks of every pixel through
     up to ``window`` frames each way (``flow_fn(rgb_a, rgb_b)`` between consecutive frames of ``rgb``), then
     snapped to the colour segments of scale ``colour_scale`` (0: not snapped)."""
@@ -100,7 +94,7 @@ def pool_along_tracks(masks: np.ndarray, rgb: np.ndarray, flow_fn, window: int =
         raise ValueError(f"window={window}, fraction={fraction}, colour_scale={colour_scale} but expected "
                          "window >= 1, 0 < fraction <= 1 and colour_scale >= 0")
     count, height, width = masks.shape
-    flows = _ConsecutiveFlows(rgb, flow_fn)
+    flows = _CheckedFlows(rgb, flow_fn)
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
     as_u8 = masks.astype(np.uint8)
     kernel = np.ones((opening_px, opening_px), np.uint8)
@@ -127,6 +121,4 @@ def pool_along_tracks(masks: np.ndarray, rgb: np.ndarray, flow_fn, window: int =
             mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
         out[i] = snap_to_colour_segments(mask, rgb[i], colour_scale, colour_min_px) if colour_scale else mask
         flows.release_below(i - window + 1)
-        if progress is not None:
-            progress(i + 1, count, {})
     return out

@@ -68,6 +68,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from pastel_core.estimate.flow import FlowPairs
+
 
 def rigid_flow(depth_i: np.ndarray, K_i: np.ndarray, K_j: np.ndarray, j_from_i: np.ndarray) -> np.ndarray:
     """``[H, W, 2]`` flow from i to j of a static world, NaN where depth is invalid or behind camera j."""
@@ -152,13 +154,7 @@ def dynamic_masks(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, cam_from_wo
     ``segment_fraction=0`` pools with a ``closing_px`` closing instead of depth segments (``closing_px=0``:
     neither)."""
     count = len(rgb)
-    flows: dict[tuple[int, int], np.ndarray] = {}
-
-    def flow(a: int, b: int) -> np.ndarray:
-        if (a, b) not in flows:
-            flows[(a, b)] = flow_fn(rgb[a], rgb[b])
-        return flows[(a, b)]
-
+    flow = FlowPairs(rgb, flow_fn)
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (opening_px, opening_px))
     closing = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (closing_px, closing_px)) if closing_px else None
     out = np.zeros(depth.shape, bool)
@@ -181,9 +177,7 @@ def dynamic_masks(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, cam_from_wo
         elif closing is not None:
             mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, closing).astype(bool)
         out[i] = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
-        # release flows no later frame needs
-        for key in [k for k in flows if max(k) < i - max(gaps)]:
-            del flows[key]
+        flow.release_below(i - max(gaps))  # no later frame needs them
         if progress is not None:
             progress(i + 1, count, {})
     return out

@@ -19,6 +19,7 @@ residual is small by construction.
 import numpy as np
 
 from pastel_core.artifacts.models import CameraCheck
+from pastel_core.estimate.flow import FlowPairs
 from pastel_core.estimate.masks import forward_backward_ok, rigid_flow
 
 #: Fewer usable pixels than this fraction of a frame give no figure for it.
@@ -34,13 +35,7 @@ def residual_flow(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, cam_from_wo
     used = np.zeros(count)
     if count < 2:
         return residual, used
-    flows: dict[tuple[int, int], np.ndarray] = {}
-
-    def flow(a: int, b: int) -> np.ndarray:
-        if (a, b) not in flows:
-            flows[(a, b)] = flow_fn(rgb[a], rgb[b])
-        return flows[(a, b)]
-
+    flow = FlowPairs(rgb, flow_fn)
     for i in range(count):
         j = i + 1 if i + 1 < count else i - 1
         measured = flow(i, j)
@@ -51,8 +46,7 @@ def residual_flow(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, cam_from_wo
         used[i] = ok.mean()
         if used[i] >= MIN_PIXELS_FRACTION:
             residual[i] = float(np.median(np.linalg.norm(measured - np.nan_to_num(implied), axis=-1)[ok]))
-        for key in [k for k in flows if max(k) < i]:
-            del flows[key]
+        flow.release_below(i)
     return residual, used
 
 

@@ -166,7 +166,6 @@ def export_nsff(dycheck_root: Path, out_dir: Path, cameras: tuple[int, ...] = (1
     train = scene.splits["train"]
     with staging_dir(out_dir) as root:
         if geometry is not None:
-
             for t in train.time_ids:
                 for k in cameras:
                     shown = geometry.view(train.cam_from_world[k - 1], train.intrinsics[k - 1], train.width,

@@ -11,15 +11,19 @@ import uuid
 import pytest
 
 
-def _two_flows_at_once(name: str, slots: int | None, hold: float = 0.6) -> list[tuple[float, float]]:
+def _two_flows_at_once(name: str, slots: int | None, hold: float = 0.6,
+                       meet: bool = False) -> list[tuple[float, float]]:
     """Two flows started together, each with one heavy stage body that holds its slot ``hold`` seconds;
-    returns the bodies' (start, end) times."""
+    returns the bodies' (start, end) times. With ``meet``, each body also waits inside its slot until the
+    other is inside its own, which only two slots allow (the overlap then does not depend on how fast a
+    loaded machine grants the second slot)."""
     from prefect import flow
 
     from flows.limits import heavy_limit
     from tasks.slots import stage_body, stage_times
 
     spans, lock, both_ready = [], threading.Lock(), threading.Barrier(2, timeout=60)
+    both_inside = threading.Barrier(2, timeout=60)
 
     @flow
     def job() -> None:
@@ -27,6 +31,8 @@ def _two_flows_at_once(name: str, slots: int | None, hold: float = 0.6) -> list[
             both_ready.wait()  # both flows are running: their bodies ask for a slot together
             with stage_body(heavy=True):
                 start = time.monotonic()
+                if meet:
+                    both_inside.wait()
                 time.sleep(hold)
                 with lock:
                     spans.append((start, time.monotonic()))
@@ -61,7 +67,7 @@ def test_two_flows_on_one_slot_never_compute_together(prefect_harness):
     limit = _limit(name)
     assert limit is not None and limit.limit == 1 and limit.active_slots == 0  # created once, kept, released
 
-    (a0, a1), (b0, b1) = _two_flows_at_once(name, 2)  # told two slots (two GPUs): they overlap
+    (a0, a1), (b0, b1) = _two_flows_at_once(name, 2, meet=True)  # told two slots (two GPUs): they overlap
     assert b0 < a1 and _limit(name).limit == 2
     _two_flows_at_once(name, None, hold=0.1)
     assert _limit(name).limit == 2  # without a size, the operator's stays

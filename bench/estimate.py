@@ -83,7 +83,8 @@ def bench_estimate(scene: Path | None = None, factor: int = 1) -> dict:
     pooled = pool_along_tracks(per_frame, rgb, DisFlow())
     result["masks"].update(iou_estimated_per_frame=iou(per_frame, truth_mask), iou_estimated_tracks=iou(
         pooled, truth_mask), tracks_seconds_per_frame=(time.perf_counter() - start) / n)
-    result["poses"] = {"registered": sfm.num_registered, "points": sfm.num_points,
+    result["poses"] = {"registered": sfm.num_registered, "mapped": int(sfm.mapped.sum()), "by_pnp": sfm.num_pnp,
+                       "points": sfm.num_points,
                        "reprojection_px": sfm.reprojection_px, "ate_m": err.ate_rms, "path_m": err.path_length,
                        "ate_fraction": err.ate_fraction, "relative_rotation_deg": err.rotation_deg,
                        "focal_error": float(sfm.intrinsics[0, 0, 0] / K[0, 0, 0] - 1), "seconds": sfm_seconds}

@@ -217,9 +217,10 @@ class SceneArtifact(BaseModel):
         None, description="Where the training cameras came from: the dataset's files, pycolmap SfM, or the "
                           "rotation-only fallback; None = not yet estimated (the ingest of a layout without them).")
     registered_fraction: float | None = Field(
-        None, ge=0, le=1, description="Fraction of the input frames SfM registered itself (the rest interpolated "
-                                      "between registered neighbours; 0 under the rotation-only fallback); None "
-                                      "when SfM did not run.")
+        None, ge=0, le=1, description="Fraction of the input frames SfM registered itself, mapped as keyframes or "
+                                      "by PnP against their model (the rest interpolated between registered "
+                                      "neighbours; 0 under the rotation-only fallback); None when SfM did not "
+                                      "run.")
     fov_hint_deg: float | None = Field(None, description="The user's horizontal field of view (ingest.casual.fov_deg): "
                                                        "the focal length used when self-calibration is not "
                                                        "confident.")

@@ -19,6 +19,11 @@ threads the seed does not fix the result, and on the 16-frame ``demo`` clip
 four runs gave an ATE of 0.3 to 1.5% of the path and a plane-sweep depth
 abs-rel of 6 to 16%, where one thread gives 1.5% and 17% every time.
 
+A clip matched sequentially is mapped from keyframes chosen by parallax, and
+the frames between them are registered against that model by PnP
+(``keyframes.py``): on a 200-frame synthetic clip at 360x480 the mapping took
+35 s instead of 143 s, at the same accuracy (docs/inputs.md).
+
 Frames SfM leaves unregistered between registered ones get poses
 interpolated (SLERP and linear) from their registered neighbours; fewer than
 ``min_registered_fraction`` registered frames, or none at all (a camera that
@@ -26,6 +31,7 @@ only rotates, too little texture), is a ``RegistrationError`` (a ``StageError``)
 saying so.
 """
 
+import contextlib
 import dataclasses
 import logging
 import math
@@ -37,9 +43,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pastel_core.errors import StageError
+from pastel_core.estimate.keyframes import FrameFeatures, PnPFrame, register_by_pnp, select_keyframes
 from pastel_core.fileio.images import write_png
 from pastel_core.geometry.camera import scale_intrinsics
 from pastel_core.geometry.se3 import interpolate_cam_from_world
@@ -68,6 +75,24 @@ class ColmapConfig(BaseModel):
     init_min_inliers: int = Field(100, ge=15, description="Inlier matches the initial pair needs (COLMAP's 100).")
     min_side_px: int = Field(480, ge=0, description="Upsample smaller frames (bicubic, integer factor) until "
                                                     "their longer side reaches this (0 = never).")
+    keyframe_parallax: float = Field(0.01, ge=0, description="Clips matched sequentially are mapped from keyframes "
+                                                             "this far apart in parallax (a fraction of the longer "
+                                                             "side), the other frames registered by PnP "
+                                                             "(keyframes.py; 0 = map every frame).")
+    keyframe_max_gap: int = Field(4, ge=1, description="... or this many frames apart (at most overlap).")
+    keyframe_min_inliers: int = Field(100, ge=15, description="... and a keyframe shares at least this many "
+                                                              "verified matches with the next.")
+    pnp_min_inliers: int = Field(30, ge=6, description="A frame between keyframes is registered with at least "
+                                                       "this many PnP inliers (COLMAP's 30) ...")
+    pnp_min_inlier_ratio: float = Field(0.25, gt=0, le=1, description="... that are at least this fraction of "
+                                                                      "its correspondences (COLMAP's 0.25).")
+
+    @model_validator(mode="after")
+    def _gap_within_overlap(self) -> "ColmapConfig":
+        if self.keyframe_max_gap > self.overlap:
+            raise ValueError(f"keyframe_max_gap {self.keyframe_max_gap} but expected at most overlap "
+                             f"{self.overlap} (lower it too): the frames between keyframes need matches to them")
+        return self
 
 
 @dataclass(frozen=True)
@@ -75,6 +100,7 @@ class PoseResult:
     cam_from_world: np.ndarray  # [N, 4, 4] float64, OpenCV axes, SfM units
     intrinsics: np.ndarray  # [N, 3, 3] float64, pixel centres at 0
     registered: np.ndarray  # [N] bool
+    mapped: np.ndarray  # [N] bool: registered by incremental mapping (the rest of ``registered`` by PnP)
     sparse: list[tuple[np.ndarray, np.ndarray]]  # per frame (uv [M, 2] pixel centres at 0, z [M] SfM units)
     num_points: int
     reprojection_px: float
@@ -83,6 +109,10 @@ class PoseResult:
     @property
     def num_registered(self) -> int:
         return int(self.registered.sum())
+
+    @property
+    def num_pnp(self) -> int:
+        return int((self.registered & ~self.mapped).sum())
 
     def metric_scale_from(self, depth_m: np.ndarray) -> float:
         """Median of metric depth over SfM depth at the registered frames' sparse points."""
@@ -143,10 +173,10 @@ def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfi
     quiet = pycolmap.logging.minloglevel
     pycolmap.logging.minloglevel = max(quiet, 1)  # glog INFO is thousands of lines; warnings still show
     try:
-        rec = _reconstruct(pycolmap, rgb, known_K, cfg, name, moving)
+        rec, pnp = _reconstruct(pycolmap, rgb, known_K, cfg, name, moving)
     finally:
         pycolmap.logging.minloglevel = quiet
-    result = _result(rec, count, known_K, cfg, name, time.perf_counter() - start)
+    result = _result(rec, pnp, count, known_K, cfg, name, time.perf_counter() - start)
     if up == 1:
         return result
     return dataclasses.replace(
@@ -156,60 +186,100 @@ def estimate_poses(rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfi
 
 def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, name: str,
                  moving: np.ndarray | None):
+    """The largest model of the frames (of their keyframes for a long clip), and the frames between keyframes
+    registered by PnP against it."""
     count = len(rgb)
+    sequential = count > cfg.exhaustive_max_frames
+    keyframing = sequential and cfg.keyframe_parallax > 0
     with tempfile.TemporaryDirectory(prefix="pastel-colmap-") as tmp:
         tmp = Path(tmp)
-        images = tmp / "images"
+        images, database = tmp / "images", tmp / "database.db"
         names = [f"{i:05d}.png" for i in range(count)]
-        for i, file in enumerate(names):
-            write_png(images / file, np.asarray(rgb[i]))
-        database = tmp / "database.db"
         pycolmap.set_random_seed(cfg.seed)
-        reader = pycolmap.ImageReaderOptions()
-        if moving is not None:  # COLMAP ignores features where the mask image is 0 (black)
-            for i, file in enumerate(names):
-                write_png(tmp / "masks" / f"{file}.png", np.where(moving[i], 0, 255).astype(np.uint8))
-            reader.mask_path = str(tmp / "masks")
-        if known_K is not None:
-            K = known_K[0]  # one camera: COLMAP's principal point is corner-origin
-            reader.camera_model = "PINHOLE"
-            reader.camera_params = f"{K[0, 0]},{K[1, 1]},{K[0, 2] + 0.5},{K[1, 2] + 0.5}"
-        else:
-            reader.camera_model = "SIMPLE_PINHOLE"
-        extraction = pycolmap.FeatureExtractionOptions()
-        extraction.num_threads = cfg.num_threads
-        extraction.sift.max_num_features = cfg.max_features
-        pycolmap.extract_features(database, images, camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader,
-                                  extraction_options=extraction, device=pycolmap.Device.cpu)
+        _extract(pycolmap, rgb, known_K, cfg, moving, tmp, names)
         matching = pycolmap.FeatureMatchingOptions()
         matching.num_threads = cfg.num_threads
-        if count <= cfg.exhaustive_max_frames:
+        if not sequential:
             pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
         else:
             pairing = pycolmap.SequentialPairingOptions()
             pairing.overlap = cfg.overlap
             pairing.loop_detection = False
+            # COLMAP's default pairs frames 1, 2, 4, ... 2^(overlap - 1) apart; keyframes need every frame
+            # matched with each of its overlap neighbours (the parallax to the last keyframe, PnP against both)
+            pairing.quadratic_overlap = not keyframing
             pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing,
                                       device=pycolmap.Device.cpu)
-        options = pycolmap.IncrementalPipelineOptions()
-        options.num_threads = cfg.num_threads
-        options.random_seed = cfg.seed
-        options.mapper.random_seed = cfg.seed
-        options.mapper.init_min_tri_angle = cfg.init_min_tri_angle_deg
-        options.mapper.init_min_num_inliers = cfg.init_min_inliers
-        if known_K is not None:
-            options.ba_refine_focal_length = False
-            options.ba_refine_principal_point = False
-        options.ba_refine_extra_params = False
+        options = _mapping_options(pycolmap, cfg, known_K is not None)
+        if keyframing:
+            with _open(pycolmap, database) as db:
+                features = FrameFeatures.read(db, names)
+                keys = select_keyframes(features, db, count, max(rgb.shape[1:3]), cfg.keyframe_parallax,
+                                        cfg.keyframe_max_gap, cfg.keyframe_min_inliers)
+            options.image_names = [names[i] for i in keys]
+            log.info("colmap %s: mapping %d keyframes of %d frames", name, len(keys), count)
         (tmp / "sparse").mkdir()
         models = pycolmap.incremental_mapping(database, images, tmp / "sparse", options)
-    if not models:
-        raise RegistrationError(f"scene {name}: structure from motion registered no frame of {count} (a camera "
-                                "that only rotates, too little texture, or too little overlap between frames)")
-    return max(models.values(), key=lambda r: r.num_reg_images())
+        if not models:
+            raise RegistrationError(f"scene {name}: structure from motion registered no frame of {count} (a "
+                                    "camera that only rotates, too little texture, or too little overlap between "
+                                    "frames)")
+        rec = max(models.values(), key=lambda r: r.num_reg_images())
+        if not keyframing:
+            return rec, {}
+        with _open(pycolmap, database) as db:
+            return rec, register_by_pnp(pycolmap, rec, features, db, names, cfg.overlap, cfg.pnp_min_inliers,
+                                        cfg.pnp_min_inlier_ratio, cfg.seed)
 
 
-def _result(rec, count: int, known_K: np.ndarray | None, cfg: ColmapConfig, name: str, seconds: float) -> PoseResult:
+def _extract(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: ColmapConfig, moving: np.ndarray | None,
+             tmp: Path, names: list[str]) -> None:
+    """SIFT features of every frame into ``tmp/database.db``, off the ``moving`` regions."""
+    for i, file in enumerate(names):
+        write_png(tmp / "images" / file, np.asarray(rgb[i]))
+    reader = pycolmap.ImageReaderOptions()
+    if moving is not None:  # COLMAP ignores features where the mask image is 0 (black)
+        for i, file in enumerate(names):
+            write_png(tmp / "masks" / f"{file}.png", np.where(moving[i], 0, 255).astype(np.uint8))
+        reader.mask_path = str(tmp / "masks")
+    if known_K is not None:
+        K = known_K[0]  # one camera: COLMAP's principal point is corner-origin
+        reader.camera_model = "PINHOLE"
+        reader.camera_params = f"{K[0, 0]},{K[1, 1]},{K[0, 2] + 0.5},{K[1, 2] + 0.5}"
+    else:
+        reader.camera_model = "SIMPLE_PINHOLE"
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.num_threads = cfg.num_threads
+    extraction.sift.max_num_features = cfg.max_features
+    pycolmap.extract_features(tmp / "database.db", tmp / "images", camera_mode=pycolmap.CameraMode.SINGLE,
+                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+
+
+def _mapping_options(pycolmap, cfg: ColmapConfig, known_intrinsics: bool):
+    options = pycolmap.IncrementalPipelineOptions()
+    options.num_threads = cfg.num_threads
+    options.random_seed = cfg.seed
+    options.mapper.random_seed = cfg.seed
+    options.mapper.init_min_tri_angle = cfg.init_min_tri_angle_deg
+    options.mapper.init_min_num_inliers = cfg.init_min_inliers
+    if known_intrinsics:
+        options.ba_refine_focal_length = False
+        options.ba_refine_principal_point = False
+    options.ba_refine_extra_params = False
+    return options
+
+
+@contextlib.contextmanager
+def _open(pycolmap, path: Path):
+    database = pycolmap.Database.open(path)
+    try:
+        yield database
+    finally:
+        database.close()
+
+
+def _result(rec, pnp: dict[int, PnPFrame], count: int, known_K: np.ndarray | None, cfg: ColmapConfig, name: str,
+            seconds: float) -> PoseResult:
     names = [f"{i:05d}.png" for i in range(count)]
     registered = np.zeros(count, bool)
     poses = np.tile(np.eye(4), (count, 1, 1))
@@ -228,6 +298,11 @@ def _result(rec, count: int, known_K: np.ndarray | None, cfg: ColmapConfig, name
         uv = np.array([p.xy for p in image.points2D if p.has_point3D()]).reshape(-1, 2) - 0.5
         z = (xyz @ poses[i, :3, :3].T + poses[i, :3, 3])[:, 2] if len(xyz) else np.zeros(0)
         sparse[i] = (uv, z)
+    mapped = registered.copy()
+    for i, frame in pnp.items():
+        registered[i] = True
+        poses[i, :3, :] = frame.cam_from_world
+        sparse[i] = (frame.uv - 0.5, (frame.xyz @ frame.cam_from_world[:, :3].T + frame.cam_from_world[:, 3])[:, 2])
     fraction = registered.mean()
     if fraction < cfg.min_registered_fraction:
         raise RegistrationError(f"scene {name}: structure from motion registered {registered.sum()} of {count} "
@@ -236,9 +311,9 @@ def _result(rec, count: int, known_K: np.ndarray | None, cfg: ColmapConfig, name
     poses = _fill_unregistered(poses, registered)
     K_all = np.repeat((known_K[:1] if known_K is not None else K_est[None]), count, axis=0)
     errors = [pt.error for pt in rec.points3D.values()]
-    result = PoseResult(cam_from_world=poses, intrinsics=K_all, registered=registered, sparse=sparse,
+    result = PoseResult(cam_from_world=poses, intrinsics=K_all, registered=registered, mapped=mapped, sparse=sparse,
                         num_points=len(rec.points3D), reprojection_px=float(np.mean(errors)) if errors else math.nan,
                         seconds=seconds)
-    log.info("colmap %s: %d/%d frames, %d points, %.2f px, %.1f s", name, result.num_registered, count,
-             result.num_points, result.reprojection_px, result.seconds)
+    log.info("colmap %s: %d/%d frames (%d by PnP), %d points, %.2f px, %.1f s", name, result.num_registered, count,
+             result.num_pnp, result.num_points, result.reprojection_px, result.seconds)
     return result

@@ -118,8 +118,9 @@ def resolve_poses(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStor
     est.poses_from = {"poses_method": "colmap", "registered_fraction": result.num_registered / len(rgb),
                       "focal_check": verdict}
     est.updates["intrinsics"] = store.put_array(result.intrinsics, "K float64 [N, 3, 3], pixel centres at 0")
-    estimated["poses"] = (f"colmap ({result.num_registered}/{len(rgb)} registered, {result.num_points} points, "
-                          f"{result.reprojection_px:.2f} px)")
+    pnp = f", {result.num_pnp} of them by PnP between keyframes" if result.num_pnp else ""
+    estimated["poses"] = (f"colmap ({result.num_registered}/{len(rgb)} registered{pnp}, {result.num_points} "
+                          f"points, {result.reprojection_px:.2f} px)")
     if known_K is None:
         estimated["intrinsics"] = "colmap" if verdict is None else (
             f"colmap ({'confident' if verdict.confident else 'not confirmed'}: {verdict.reason})")

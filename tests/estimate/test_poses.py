@@ -40,11 +40,12 @@ def test_trajectory_error_is_zero_for_a_similar_trajectory(demo_train):
     assert err.ate_rms < 1e-9 and err.rotation_deg < 1e-5 and err.scale == pytest.approx(1 / 0.3)
 
 
-@pytest.mark.e2e  # SfM of 48 frames: 40 s
+@pytest.mark.e2e  # SfM of 48 frames: 25 s
 def test_colmap_registers_the_demo_frames(demo_train):
     d = demo_train
     result = estimate_poses(d["rgb"], None, ColmapConfig())
     assert result.num_registered == len(d["rgb"])
+    assert result.num_pnp > 0 and result.mapped.sum() < len(d["rgb"])  # 48 frames: mapped from keyframes
     err = trajectory_error(result.cam_from_world, d["cam_from_world"])
     assert err.ate_fraction < 0.03, err  # 1.8% measured on all 48 frames
     assert err.rotation_deg < 0.5, err
@@ -52,6 +53,31 @@ def test_colmap_registers_the_demo_frames(demo_train):
     scale = result.metric_scale_from(d["depth"])
     # the true depth at the sparse points against the trajectory's scale: 5-10% apart at 160x120
     assert scale == pytest.approx(err.scale, rel=0.12)
+
+
+def test_a_long_clip_is_mapped_from_keyframes_and_the_frames_between_registered_by_pnp(demo_train):
+    d = demo_train
+    count = 24  # at 160x120 and matched sequentially (more than 8 frames): a few seconds
+    every = estimate_poses(d["rgb"][:count], None, ColmapConfig(min_side_px=0, exhaustive_max_frames=8,
+                                                                keyframe_parallax=0.0))
+    result = estimate_poses(d["rgb"][:count], None, ColmapConfig(min_side_px=0, exhaustive_max_frames=8))
+    assert every.mapped.all() and every.num_pnp == 0
+    assert result.registered.all() and 2 <= result.mapped.sum() < count and result.num_pnp > 0
+    assert result.mapped[0] and result.mapped[-1]
+    truth = d["cam_from_world"][:count]
+    err, err_every = trajectory_error(result.cam_from_world, truth), trajectory_error(every.cam_from_world, truth)
+    assert err.ate_fraction < max(0.03, 1.5 * err_every.ate_fraction), (err, err_every)
+    # a frame registered by PnP sees its inlier model points in front of it, and their depth is as close to
+    # the true depth as that of the keyframes' points (about 15% off at 160x120, once scaled)
+    scale = result.metric_scale_from(d["depth"][:count])
+    errors = []
+    for i in range(count):
+        uv, z = result.sparse[i]
+        assert len(z) >= 30 and (z > 0).all()
+        col, row = np.round(uv[:, 0]).astype(int).clip(0, 159), np.round(uv[:, 1]).astype(int).clip(0, 119)
+        errors.append(np.median(np.abs(z * scale / d["depth"][i][row, col] - 1)))
+    errors = np.array(errors)
+    assert errors[~result.mapped].mean() < 1.2 * errors[result.mapped].mean(), errors
 
 
 def test_colmap_on_a_textureless_clip_is_a_clear_error():

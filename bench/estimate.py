@@ -3,7 +3,9 @@
 
 * poses: pycolmap SfM with unknown intrinsics; ATE after a similarity
   alignment, as a fraction of the true path length (target < 2%), relative
-  rotation error per frame, focal length error;
+  rotation error per frame, focal length error; and the same clip mapped
+  from keyframes with the frames between them registered by PnP
+  (``poses_keyframes``; by default only clips of 100 frames or more are);
 * depth: plane sweep with the SfM poses, abs-rel on static pixels after the
   sparse-point scale (target < 5%);
 * dynamic masks: IoU against the true masks (target > 0.75), with the true
@@ -88,7 +90,23 @@ def bench_estimate(scene: Path | None = None, factor: int = 1) -> dict:
                        "reprojection_px": sfm.reprojection_px, "ate_m": err.ate_rms, "path_m": err.path_length,
                        "ate_fraction": err.ate_fraction, "relative_rotation_deg": err.rotation_deg,
                        "focal_error": float(sfm.intrinsics[0, 0, 0] / K[0, 0, 0] - 1), "seconds": sfm_seconds}
+    result["poses_keyframes"] = _keyframed(rgb, poses, K, source.name)
     result["meets"] = {"ate": err.ate_fraction < TARGETS["ate_fraction_max"],
                        "depth": result["depth"]["abs_rel_static"] < TARGETS["depth_abs_rel_max"],
                        "mask_iou": result["masks"]["iou_true_poses"] > TARGETS["mask_iou_min"]}
     return result
+
+
+def _keyframed(rgb: np.ndarray, poses: np.ndarray, K: np.ndarray, name: str) -> dict:
+    """The same SfM with the clip matched sequentially and mapped from keyframes whatever its length (by default
+    only clips of 100 frames or more are), the frames between them registered by PnP."""
+    cfg = ColmapConfig(exhaustive_max_frames=2, keyframe_min_frames=2)
+    start = time.perf_counter()
+    try:
+        sfm = estimate_poses(rgb, None, cfg, name)
+    except StageError as exc:
+        return {"error": str(exc), "seconds": time.perf_counter() - start}
+    err = trajectory_error(sfm.cam_from_world, poses)
+    return {"registered": sfm.num_registered, "mapped": int(sfm.mapped.sum()), "by_pnp": sfm.num_pnp,
+            "ate_fraction": err.ate_fraction, "focal_error": float(sfm.intrinsics[0, 0, 0] / K[0, 0, 0] - 1),
+            "seconds": time.perf_counter() - start}

@@ -19,10 +19,10 @@ threads the seed does not fix the result, and on the 16-frame ``demo`` clip
 four runs gave an ATE of 0.3 to 1.5% of the path and a plane-sweep depth
 abs-rel of 6 to 16%, where one thread gives 1.5% and 17% every time.
 
-A clip matched sequentially is mapped from keyframes chosen by parallax, and
+A clip of 100 frames or more is mapped from keyframes chosen by parallax, and
 the frames between them are registered against that model by PnP
-(``keyframes.py``): on a 200-frame synthetic clip at 360x480 the mapping took
-35 s instead of 143 s, at the same accuracy (docs/inputs.md).
+(``keyframes.py``): on a 200-frame synthetic clip at 360x480, SfM took 140 s
+instead of 315 s at the same accuracy (docs/inputs.md).
 
 Frames SfM leaves unregistered between registered ones get poses
 interpolated (SLERP and linear) from their registered neighbours; fewer than
@@ -75,9 +75,10 @@ class ColmapConfig(BaseModel):
     init_min_inliers: int = Field(100, ge=15, description="Inlier matches the initial pair needs (COLMAP's 100).")
     min_side_px: int = Field(480, ge=0, description="Upsample smaller frames (bicubic, integer factor) until "
                                                     "their longer side reaches this (0 = never).")
-    keyframe_parallax: float = Field(0.01, ge=0, description="Clips matched sequentially are mapped from keyframes "
-                                                             "this far apart in parallax (a fraction of the longer "
-                                                             "side), the other frames registered by PnP "
+    keyframe_min_frames: int = Field(100, ge=2, description="Clips of at least this many frames, matched "
+                                                            "sequentially, are mapped from keyframes ...")
+    keyframe_parallax: float = Field(0.01, ge=0, description="... this far apart in parallax (a fraction of the "
+                                                             "longer side), the other frames registered by PnP "
                                                              "(keyframes.py; 0 = map every frame).")
     keyframe_max_gap: int = Field(4, ge=1, description="... or this many frames apart (at most overlap).")
     keyframe_min_inliers: int = Field(100, ge=15, description="... and a keyframe shares at least this many "
@@ -190,7 +191,7 @@ def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: Col
     registered by PnP against it."""
     count = len(rgb)
     sequential = count > cfg.exhaustive_max_frames
-    keyframing = sequential and cfg.keyframe_parallax > 0
+    keyframing = sequential and cfg.keyframe_parallax > 0 and count >= cfg.keyframe_min_frames
     with tempfile.TemporaryDirectory(prefix="pastel-colmap-") as tmp:
         tmp = Path(tmp)
         images, database = tmp / "images", tmp / "database.db"

@@ -68,6 +68,8 @@ def test_bench_estimate_on_the_tiny_scene(tiny_scene):
     assert out["poses"]["registered"] >= 8 and out["poses"]["ate_fraction"] >= 0  # 64x48 upsampled x8 for SIFT
     # 12 frames are matched exhaustively and all mapped: no keyframes
     assert out["poses"]["by_pnp"] == 0 and out["poses"]["mapped"] == out["poses"]["registered"]
+    keyed = out["poses_keyframes"]  # the same frames from keyframes (at 64x48 few matches: most are keyframes)
+    assert keyed["mapped"] + keyed["by_pnp"] == keyed["registered"] >= 8 and keyed["ate_fraction"] >= 0
     assert out["depth"]["abs_rel_static"] >= 0 and set(out["meets"]) == {"ate", "depth", "mask_iou"}
     assert 0 <= out["masks"]["iou_estimated_per_frame"] <= 1 and 0 <= out["masks"]["iou_estimated_tracks"] <= 1
 

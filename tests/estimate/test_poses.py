@@ -40,12 +40,12 @@ def test_trajectory_error_is_zero_for_a_similar_trajectory(demo_train):
     assert err.ate_rms < 1e-9 and err.rotation_deg < 1e-5 and err.scale == pytest.approx(1 / 0.3)
 
 
-@pytest.mark.e2e  # SfM of 48 frames: 25 s
+@pytest.mark.e2e  # SfM of 48 frames: 40 s
 def test_colmap_registers_the_demo_frames(demo_train):
     d = demo_train
     result = estimate_poses(d["rgb"], None, ColmapConfig())
     assert result.num_registered == len(d["rgb"])
-    assert result.num_pnp > 0 and result.mapped.sum() < len(d["rgb"])  # 48 frames: mapped from keyframes
+    assert result.num_pnp == 0 and result.mapped.all()  # under 100 frames: every frame mapped
     err = trajectory_error(result.cam_from_world, d["cam_from_world"])
     assert err.ate_fraction < 0.03, err  # 1.8% measured on all 48 frames
     assert err.rotation_deg < 0.5, err
@@ -57,10 +57,10 @@ def test_colmap_registers_the_demo_frames(demo_train):
 
 def test_a_long_clip_is_mapped_from_keyframes_and_the_frames_between_registered_by_pnp(demo_train):
     d = demo_train
-    count = 24  # at 160x120 and matched sequentially (more than 8 frames): a few seconds
-    every = estimate_poses(d["rgb"][:count], None, ColmapConfig(min_side_px=0, exhaustive_max_frames=8,
-                                                                keyframe_parallax=0.0))
-    result = estimate_poses(d["rgb"][:count], None, ColmapConfig(min_side_px=0, exhaustive_max_frames=8))
+    count = 24  # at 160x120, matched sequentially (more than 8 frames) and keyframed (24 or more): seconds
+    short = ColmapConfig(min_side_px=0, exhaustive_max_frames=8, keyframe_min_frames=count)
+    every = estimate_poses(d["rgb"][:count], None, short.model_copy(update={"keyframe_parallax": 0.0}))
+    result = estimate_poses(d["rgb"][:count], None, short)
     assert every.mapped.all() and every.num_pnp == 0
     assert result.registered.all() and 2 <= result.mapped.sum() < count and result.num_pnp > 0
     assert result.mapped[0] and result.mapped[-1]

@@ -43,7 +43,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
 
 from pastel_core.errors import StageError
 from pastel_core.estimate.keyframes import FrameFeatures, PnPFrame, register_by_pnp, select_keyframes
@@ -80,20 +80,14 @@ class ColmapConfig(BaseModel):
     keyframe_parallax: float = Field(0.01, ge=0, description="... this far apart in parallax (a fraction of the "
                                                              "longer side), the other frames registered by PnP "
                                                              "(keyframes.py; 0 = map every frame).")
-    keyframe_max_gap: int = Field(4, ge=1, description="... or this many frames apart (at most overlap).")
+    keyframe_max_gap: int = Field(4, ge=1, description="... or this many frames apart (overlap when that is "
+                                                       "smaller: the frames between need matches to them).")
     keyframe_min_inliers: int = Field(100, ge=15, description="... and a keyframe shares at least this many "
                                                               "verified matches with the next.")
     pnp_min_inliers: int = Field(30, ge=6, description="A frame between keyframes is registered with at least "
                                                        "this many PnP inliers (COLMAP's 30) ...")
     pnp_min_inlier_ratio: float = Field(0.25, gt=0, le=1, description="... that are at least this fraction of "
                                                                       "its correspondences (COLMAP's 0.25).")
-
-    @model_validator(mode="after")
-    def _gap_within_overlap(self) -> "ColmapConfig":
-        if self.keyframe_max_gap > self.overlap:
-            raise ValueError(f"keyframe_max_gap {self.keyframe_max_gap} but expected at most overlap "
-                             f"{self.overlap} (lower it too): the frames between keyframes need matches to them")
-        return self
 
 
 @dataclass(frozen=True)
@@ -216,7 +210,7 @@ def _reconstruct(pycolmap, rgb: np.ndarray, known_K: np.ndarray | None, cfg: Col
             with _open(pycolmap, database) as db:
                 features = FrameFeatures.read(db, names)
                 keys = select_keyframes(features, db, count, max(rgb.shape[1:3]), cfg.keyframe_parallax,
-                                        cfg.keyframe_max_gap, cfg.keyframe_min_inliers)
+                                        min(cfg.keyframe_max_gap, cfg.overlap), cfg.keyframe_min_inliers)
             options.image_names = [names[i] for i in keys]
             log.info("colmap %s: mapping %d keyframes of %d frames", name, len(keys), count)
         (tmp / "sparse").mkdir()

@@ -181,6 +181,27 @@ def test_time_moves_the_dynamic_object_only(viewer, run):
     assert inside > 0.9, inside
 
 
+def test_playback_survives_an_animation_frame_stamped_before_it_started(viewer):
+    """``requestAnimationFrame`` passes the start time of the frame, which can precede the click that started
+    the playback: the first step must be the trajectory's first, not an index of -1 (which threw and stopped
+    the animation on a loaded machine)."""
+    page, problems = viewer
+    before = len(problems)
+    page.evaluate("""() => {
+        window.pastelTestRaf = window.requestAnimationFrame;
+        window.requestAnimationFrame = (callback) => window.pastelTestRaf((now) => callback(now - 1000));
+    }""")
+    try:
+        page.click("[data-trajectory='0']")
+        page.wait_for_timeout(300)
+        state = page.evaluate("pastelViewer.state()")
+    finally:
+        page.evaluate("window.requestAnimationFrame = window.pastelTestRaf; pastelViewer.setFrame(0)")
+    assert problems[before:] == []
+    first = page.evaluate("PASTEL_VIEWER.meta")["trajectories"][0]["steps"][0]
+    assert re.fullmatch(r"trajectory 0(, step 1 of \d+)?", state["at"]), state["at"]
+    np.testing.assert_allclose(state["cam_from_world"], first["cam_from_world"], atol=1e-12)
+
 def test_every_camera_button_lands_on_its_camera(viewer):
     page, problems = viewer
     meta = page.evaluate("PASTEL_VIEWER.meta")

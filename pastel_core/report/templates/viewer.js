@@ -311,7 +311,8 @@ void main() {
     const start = performance.now(), first = state.frame, fps = meta.fps || 10;
     playButton.textContent = "Pause";
     const tick = (now) => {
-      const steps = (now - start) / 1000 * fps;
+      // the frame's time stamp can precede the click that started the playback: never before step 0
+      const steps = Math.max(0, (now - start) / 1000 * fps);
       if (path) {
         const l = Math.floor(steps);
         if (l >= path.steps.length) { stop(); return; }

@@ -49,8 +49,7 @@ class FrameFeatures:
         ids = self.image_ids
         if not database.exists_two_view_geometry(ids[a], ids[b]):
             return np.zeros((0, 2), np.int64)
-        pairs = np.asarray(database.read_two_view_geometry(ids[a], ids[b]).inlier_matches, np.int64).reshape(-1, 2)
-        return pairs
+        return np.asarray(database.read_two_view_geometry(ids[a], ids[b]).inlier_matches, np.int64).reshape(-1, 2)
 
 
 def parallax_px(features: FrameFeatures, database, a: int, b: int) -> tuple[int, float]:
@@ -101,6 +100,9 @@ def register_by_pnp(pycolmap, rec, features: FrameFeatures, database, names: lis
     the model's camera fixed. Frames with fewer than ``min_inliers`` inliers, or under ``min_inlier_ratio`` of
     their correspondences, stay unregistered."""
     posed = {image.name: image for image in rec.images.values() if image.has_pose}
+    # each model frame's keypoint -> its model point (-1: none), read once for all the frames that match it
+    point_of = {name: np.array([p.point3D_id if p.has_point3D() else -1 for p in image.points2D], np.int64)
+                for name, image in posed.items()}
     camera = next(iter(rec.cameras.values()))
     options = pycolmap.AbsolutePoseEstimationOptions()
     options.ransac.random_seed = seed  # COLMAP's default (-1) seeds from the clock
@@ -109,19 +111,18 @@ def register_by_pnp(pycolmap, rec, features: FrameFeatures, database, names: lis
     for j, name in enumerate(names):
         if name in posed:
             continue
-        seen: dict[int, np.ndarray] = {}
+        seen: dict[int, int] = {}  # keypoint of frame j -> model point, the first model frame's that has one
         for k in range(max(0, j - overlap), min(len(names), j + overlap + 1)):
             if k == j or names[k] not in posed:
                 continue
-            image = posed[names[k]]
-            for mine, theirs in features.matches(database, j, k):
-                point = image.points2D[int(theirs)]
-                if point.has_point3D() and int(mine) not in seen:
-                    seen[int(mine)] = rec.points3D[point.point3D_id].xyz
+            pairs = features.matches(database, j, k)
+            points = point_of[names[k]][pairs[:, 1]]
+            for mine, point in zip(pairs[points >= 0, 0].tolist(), points[points >= 0].tolist(), strict=True):
+                seen.setdefault(mine, point)
         if len(seen) < min_inliers:
             continue
         index = np.fromiter(seen, np.int64)
-        uv, xyz = features.keypoints[j][index], np.array([seen[i] for i in index], np.float64)
+        uv, xyz = features.keypoints[j][index], np.array([rec.points3D[seen[i]].xyz for i in index], np.float64)
         found = pycolmap.estimate_and_refine_absolute_pose(uv, xyz, camera, options)
         if found is None:
             continue
@@ -131,4 +132,3 @@ def register_by_pnp(pycolmap, rec, features: FrameFeatures, database, names: lis
         out[j] = PnPFrame(np.asarray(found["cam_from_world"].matrix()), uv[inliers], xyz[inliers])
     log.info("pnp: %d of %d frames between keyframes registered", len(out), len(names) - len(posed))
     return out
-

@@ -130,10 +130,11 @@ def _moments(x, y, w, ch, out):
     h, n = x.shape
     half = len(w) // 2
     rows = np.empty((5, h, n), x.dtype)
+    for i in prange(h):  # the row as int64, so that each row kernel compiles once (fused.composite_forward)
+        _horizontal_rows(x, y, w, ch, np.int64(i), np.empty(n + 2 * half * ch, x.dtype), np.empty(n, x.dtype),
+                         rows)
     for i in prange(h):
-        _horizontal_rows(x, y, w, ch, i, np.empty(n + 2 * half * ch, x.dtype), np.empty(n, x.dtype), rows)
-    for i in prange(h):
-        _vertical_rows(rows, w, i, out)
+        _vertical_rows(rows, w, np.int64(i), out)
 
 
 @no_type_check
@@ -156,7 +157,7 @@ def _ssim_rows(m, c1, c2, eps, row_sums):
     dtype: a float64 constant would turn float32 arithmetic into float64)."""
     _, h, n = m.shape
     for i in prange(h):
-        row_sums[i] = _ssim_row(m, i, c1, c2, eps, np.empty(n, m.dtype))
+        row_sums[i] = _ssim_row(m, np.int64(i), c1, c2, eps, np.empty(n, m.dtype))
 
 
 @no_type_check
@@ -202,7 +203,7 @@ def _grad(x, y, m, w, ch, c1, c2, eps, scale, one, grad):
     half = len(w) // 2
     parts = np.empty((3, h, n), x.dtype)
     for i in prange(h):
-        _map_partials(m, i, c1, c2, eps, scale, one, parts[0, i], parts[1, i], parts[2, i])
+        _map_partials(m, np.int64(i), c1, c2, eps, scale, one, parts[0, i], parts[1, i], parts[2, i])
     # the vertical adjoint: row r gathers the taps that read it directly (as the forward pass, the window
     # being symmetric), then the few taps that read it through the reflected border are added, in a fixed order
     cols = np.empty((3, h, n), x.dtype)

@@ -158,8 +158,10 @@ def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile,
     num_tiles, num_pix, num_feat = out.shape
     dtype = means2d.dtype
     for i in prange(num_tiles):
-        _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width,
-                      height, consts, out, t_final, last, np.empty(num_pix, dtype), np.empty(num_pix, dtype),
+        # The index as int64: prange's is int64 where Numba types this function and uint64 in the parallel
+        # loop it builds, and the tile kernel would compile for both (its first compile took twice as long).
+        _tile_forward(np.int64(i), means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image,
+                      width, height, consts, out, t_final, last, np.empty(num_pix, dtype), np.empty(num_pix, dtype),
                       np.empty(num_pix, dtype), np.empty(num_pix, dtype), np.empty(num_pix, dtype),
                       np.empty((num_feat, num_pix), dtype), np.empty(num_pix, np.int32))
 
@@ -279,8 +281,8 @@ def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile
     dtype = means2d.dtype
     q = (num_pix + 3) // 4
     for i in prange(num_tiles):
-        _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
-                       t_final, last, grad_out, pair_grad, np.empty(4 * q, dtype), np.empty(4 * q, dtype),
+        _tile_backward(np.int64(i), means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image,
+                       consts, t_final, last, grad_out, pair_grad, np.empty(4 * q, dtype), np.empty(4 * q, dtype),
                        np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, dtype),
                        np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, np.int32),
                        np.empty((num_feat, 4 * q), dtype), np.empty((5 + num_feat, q), dtype))

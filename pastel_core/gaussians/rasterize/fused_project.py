@@ -145,9 +145,9 @@ def project_backward(means, quats, scales, rot, trans, kp, width, height, eps2d,
     rotations and translations (``g_rot``: [CHUNKS, C, 3, 3], ``g_trans``: [CHUNKS, C, 3])."""
     num_cams, num = g_depths.shape
     per_chunk = (num + CHUNKS - 1) // CHUNKS
-    for chunk in prange(CHUNKS):
+    for chunk in prange(CHUNKS):  # the chunk as int64: one compile (fused.composite_forward)
         _backward_chunk(means, quats, scales, rot, trans, kp, width, height, eps2d, g_means2d, g_conics, g_depths,
-                        g_means, g_quats, g_scales, g_rot, g_trans, chunk, chunk * per_chunk,
+                        g_means, g_quats, g_scales, g_rot, g_trans, np.int64(chunk), chunk * per_chunk,
                         min(num, (chunk + 1) * per_chunk))
 
 

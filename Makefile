@@ -29,9 +29,9 @@ demo: install
 		--set ingest.casual.frame_step=20 --set ingest.casual.max_side_px=160
 
 # The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 8 min on 2 cores,
-# 10 on a fresh clone, which also compiles the kernels).
+# 10 on a fresh clone, which first compiles the kernels, two processes at once).
 test: install
-	$(BIN)/python -m pytest -q -m "not e2e" --durations=15
+	$(BIN)/python -m pytest -q -m "not e2e" --durations=15 --compile-kernels-first
 
 # The long tier: whole pipelines at the default preset, dataset jobs on every runner, the crash matrix, the
 # deployment worker, the real videos, ablations, benchmark nights and whole benchmarks (about 31 min on 2 cores).

@@ -24,6 +24,21 @@ DATA = Path(__file__).parent / "data"
 WINDMILL_META = DATA / "dycheck" / "paper-windmill-meta"
 
 
+def pytest_addoption(parser):
+    parser.addoption("--compile-kernels-first", action="store_true",
+                     help="with a cold Numba cache, compile pastel's kernels in two processes at once before the "
+                          "tests (tests/helpers/kernels.py)")
+
+
+def pytest_sessionstart(session):
+    if session.config.getoption("--compile-kernels-first"):
+        from tests.helpers.kernels import compile_kernels_first
+
+        seconds = compile_kernels_first(Path(os.environ["NUMBA_CACHE_DIR"]))
+        if seconds is not None:
+            print(f"\ncompiled the Numba kernels first, in two processes: {seconds:.0f} s")
+
+
 def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(_SESSION_WORK, ignore_errors=True)
 

@@ -30,6 +30,7 @@ def pytest_addoption(parser):
                           "tests (tests/helpers/kernels.py)")
 
 
+@pytest.hookimpl(trylast=True)  # after the terminal's clock starts: the tier's time includes the compilation
 def pytest_sessionstart(session):
     if session.config.getoption("--compile-kernels-first"):
         from tests.helpers.kernels import compile_kernels_first

@@ -73,13 +73,15 @@ def test_a_video_gets_poses_depth_and_masks(estimated_video, demo_train):
     assert scene.poses_method is None and (out.poses_method, out.registered_fraction) == ("colmap", 1.0)
     check = out.camera_check  # measured over every input frame, the held-out ones too: 0.15 px
     assert check.trusted and len(check.residual_px) == 16 and check.median_px < 0.5
-    # the clip's self-calibrated focal length is 15% too long (174.8 px, true 152) with SfM's features on the
-    # moving objects (3.5% once a second round keeps them off the first round's masks); the even and the odd
-    # frames alone disagree by 10.6%, so the check does not confirm it (docs/inputs.md)
     assert out.estimated["dynamic_mask"] == "flow-dis, along tracks"  # from estimated depth: pooled
+    # With SfM's features on the moving objects (one round) the self-calibrated focal length is 15-24% too long,
+    # and which way the check goes depends on the CPU's SIFT: 174.8 px with the halves 10.6% apart (not
+    # confirmed) on one machine, 189.2 px with them 3.1% apart (confident) on another (docs/inputs.md). The
+    # verdict, whichever it is, is the one the manifest names.
     focal = out.focal_check
-    assert not focal.confident and focal.spread > 0.05
-    assert focal.used == "self-calibrated" and out.estimated["intrinsics"].startswith("colmap (not confirmed")
+    assert focal.used == "self-calibrated" and focal.plausible and focal.spread is not None
+    verdict = "confident" if focal.confident else "not confirmed"
+    assert out.estimated["intrinsics"] == f"colmap ({verdict}: {focal.reason})"
     names = scene.splits["train"].item_ids
     held = out.splits["holdout"]
     assert held.item_ids == (names[4], names[12]) and held.time_ids == (4, 12)

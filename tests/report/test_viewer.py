@@ -202,6 +202,7 @@ def test_playback_survives_an_animation_frame_stamped_before_it_started(viewer):
     assert re.fullmatch(r"trajectory 0(, step 1 of \d+)?", state["at"]), state["at"]
     np.testing.assert_allclose(state["cam_from_world"], first["cam_from_world"], atol=1e-12)
 
+
 def test_every_camera_button_lands_on_its_camera(viewer):
     page, problems = viewer
     meta = page.evaluate("PASTEL_VIEWER.meta")

@@ -28,15 +28,20 @@ demo: install
 	$(BIN)/pastel run tests/data/video/cockatoo.mp4 --out $${PASTEL_HOME:-.pastel}/runs/cockatoo --preset smoke \
 		--set ingest.casual.frame_step=20 --set ingest.casual.max_side_px=160
 
-# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 8 min on 2 cores,
-# 10 on a fresh clone, which first compiles the kernels, two processes at once).
+# Both tiers run TEST_WORKERS pytest processes (pytest-xdist), each test module whole on one of them
+# (tests/conftest.py groups them); TEST_WORKERS=0 runs everything in one process.
+TEST_WORKERS ?= 2
+WORKERS := $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadgroup)
+
+# The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 4 min on 2 cores,
+# 6 on a fresh clone, which first compiles the kernels, two processes at once).
 test: install
-	$(BIN)/python -m pytest -q -m "not e2e" --durations=15 --compile-kernels-first
+	$(BIN)/python -m pytest -q -m "not e2e" --durations=15 --compile-kernels-first $(WORKERS)
 
 # The long tier: whole pipelines at the default preset, dataset jobs on every runner, the crash matrix, the
-# deployment worker, the real videos, ablations, benchmark nights and whole benchmarks (about 31 min on 2 cores).
+# deployment worker, the real videos, ablations, benchmark nights and whole benchmarks (about 20 min on 2 cores).
 test-e2e: install
-	$(BIN)/python -m pytest -q -m e2e --durations=15
+	$(BIN)/python -m pytest -q -m e2e --durations=15 $(WORKERS)
 
 # On a CUDA machine (docs/testing.md): torch's CUDA build of the same version, gsplat compiled against it
 # (the gpu extra), then the tests marked gpu; it stops at once when there is no CUDA device or no gsplat.

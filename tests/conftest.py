@@ -11,6 +11,12 @@ from pathlib import Path
 
 import pytest
 
+if "PYTEST_XDIST_WORKER" in os.environ:  # one of several test processes sharing the cores (make test)
+    # torch single-threaded, and idle OpenMP threads sleeping at once instead of spinning: two processes each
+    # spinning two threads on 2 cores made a float64 gradcheck of small torch ops ten times slower
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 _SESSION_WORK = Path(tempfile.mkdtemp(prefix="pastel-tests-"))
 os.environ.setdefault("PASTEL_HOME", str(_SESSION_WORK))
 from tests.helpers.source import kernel_cache_dir  # noqa: E402
@@ -30,14 +36,44 @@ def pytest_addoption(parser):
                           "tests (tests/helpers/kernels.py)")
 
 
-@pytest.hookimpl(trylast=True)  # after the terminal's clock starts: the tier's time includes the compilation
-def pytest_sessionstart(session):
-    if session.config.getoption("--compile-kernels-first"):
+def _compile_kernels_first(config) -> None:
+    if config.getoption("--compile-kernels-first") and not hasattr(config, "workerinput"):
         from tests.helpers.kernels import compile_kernels_first
 
         seconds = compile_kernels_first(Path(os.environ["NUMBA_CACHE_DIR"]))
         if seconds is not None:
             print(f"\ncompiled the Numba kernels first, in two processes: {seconds:.0f} s")
+
+
+@pytest.hookimpl(trylast=True)  # after the terminal's clock starts: the tier's time includes the compilation
+def pytest_sessionstart(session):
+    if not session.config.pluginmanager.has_plugin("dsession"):  # with workers: before they start, below
+        _compile_kernels_first(session.config)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_setupnodes(config, specs):
+    _compile_kernels_first(config)
+
+
+#: Session fixtures that cost a whole run: with workers (``-n``), every module that uses one runs on the worker
+#: that computes it, once. Other modules run whole on one worker, their module fixtures computed once.
+SHARED_RUNS = ("tiny_cli_run", "tiny_dataset_job")
+
+
+def pytest_collection_modifyitems(config, items):
+    if not config.pluginmanager.has_plugin("xdist"):
+        return
+    by_module: dict[str, str] = {}
+    for item in items:
+        module = item.module.__name__
+        by_module.setdefault(module, module)
+        shared = next((f for f in SHARED_RUNS if f in item.fixturenames), None)
+        if shared:
+            by_module[module] = shared
+    for item in items:
+        if not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(by_module[item.module.__name__]))
 
 
 def pytest_sessionfinish(session, exitstatus):

@@ -9,11 +9,15 @@ import pytest
 from pastel_core.artifacts.jobs import SceneStatus
 from pastel_core.fileio.store import StoreSpec
 from pastel_core.jobs.presets import preset_params
+from pastel_core.params import with_overrides
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
 #: Table 4 and the epsilon sweep (7 runs); the demo scene's full tables are in docs/jobs.md.
 GROUPS_TESTED = ("components", "epsilon")
+#: What is tested is the table, not its figures: the smoke preset with views of 13 steps instead of 49 and a
+#: quarter of its refinement (the prior, the refinement and the render are most of a variant's cost).
+SHORT = {"trajectory.num_steps": 13, "refine.steps": 10}
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +26,8 @@ def table(tiny_scene, tmp_path_factory, prefect_harness):
 
     work = tmp_path_factory.mktemp("ablate")
     return ablate(scene=tiny_scene, out=work / "out", store=StoreSpec(root=work / "store"),
-                  params=preset_params("smoke"), groups=GROUPS_TESTED), work
+                  params=with_overrides(preset_params("smoke"), SHORT, origin="the ablation test"),
+                  groups=GROUPS_TESTED), work
 
 
 def test_every_variant_runs_and_has_its_paper_row(table):

@@ -34,12 +34,12 @@ TEST_WORKERS ?= 2
 WORKERS := $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadgroup)
 
 # The fast tier: every unit and stage test, and one smoke `pastel run` of the tiny scene (about 4 min on 2 cores,
-# 6 on a fresh clone, which first compiles the kernels, two processes at once).
+# 5 on a fresh clone, which first compiles the kernels, two processes at once).
 test: install
 	$(BIN)/python -m pytest -q -m "not e2e" --durations=15 --compile-kernels-first $(WORKERS)
 
 # The long tier: whole pipelines at the default preset, dataset jobs on every runner, the crash matrix, the
-# deployment worker, the real videos, ablations, benchmark nights and whole benchmarks (about 20 min on 2 cores).
+# deployment worker, the real videos, ablations, benchmark nights and whole benchmarks (about 14 min on 2 cores).
 test-e2e: install
 	$(BIN)/python -m pytest -q -m e2e --durations=15 $(WORKERS)
 

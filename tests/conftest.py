@@ -13,7 +13,7 @@ import pytest
 
 if "PYTEST_XDIST_WORKER" in os.environ:  # one of several test processes sharing the cores (make test)
     # torch single-threaded, and idle OpenMP threads sleeping at once instead of spinning: two processes each
-    # spinning two threads on 2 cores made a float64 gradcheck of small torch ops take 91 s, not under 7
+    # spinning two threads on 2 cores made a float64 gradcheck of small torch ops take 91 s, not under 6
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 

@@ -21,12 +21,14 @@ system-deps:
 
 # The demo scene at the default preset, then a small room seen from near one wall (its report page shows the
 # search radius R relaxed: no point lies R behind the spherical centre), then a real handheld video, which
-# has no evaluation views and is scored on its held-out frames.
+# has no evaluation views and is scored on its held-out frames. SfM cannot place that clip and, at 160x90, its
+# parallax cannot be measured, so the rotation-only fallback is forced (its report flags the cameras).
 demo: install
 	$(BIN)/pastel demo
 	$(BIN)/pastel demo --scene-preset tiny --scene-shape room --seed 4 --preset smoke
 	$(BIN)/pastel run tests/data/video/cockatoo.mp4 --out $${PASTEL_HOME:-.pastel}/runs/cockatoo --preset smoke \
-		--set ingest.casual.frame_step=20 --set ingest.casual.max_side_px=160
+		--set ingest.casual.frame_step=20 --set ingest.casual.max_side_px=160 \
+		--set estimate.rotation_max_parallax=1
 
 # Both tiers run TEST_WORKERS pytest processes (pytest-xdist), each test module whole on one of them
 # (tests/conftest.py groups them); TEST_WORKERS=0 runs everything in one process.

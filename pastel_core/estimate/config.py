@@ -69,6 +69,11 @@ class EstimateConfig(BaseModel):
                                                             "turn less than this is a static camera: an error.")
     rotation_fallback: bool = Field(True, description="When SfM cannot register the clip, model a camera that "
                                                       "only rotates (chained homographies, constant depth).")
+    rotation_max_parallax: float = Field(0.005, gt=0, description="... only when the clip's parallax (rotation.py: "
+                                                                  "static matches against their best homography, "
+                                                                  "frames 1 to 8 apart) stays under this fraction "
+                                                                  "of the longer image side: a camera that only "
+                                                                  "turns (1 = not tested).")
     planesweep: PlaneSweepConfig = Field(PlaneSweepConfig(), description="Plane-sweep multi-view depth.")
     self_check: bool = Field(True, description="Measure the residual flow of estimated cameras and depth "
                                                "(selfcheck.py) and flag cameras not to be trusted.")

@@ -33,7 +33,14 @@ from pastel_core.estimate.resolvers import (
     resolve_masks,
     resolve_poses,
 )
-from pastel_core.estimate.rotation import rotation_only_poses
+from pastel_core.estimate.rotation import (
+    MIN_MATCHES,
+    MIN_PAIRS,
+    Parallax,
+    clip_parallax,
+    rotation_only_poses,
+    sift_features,
+)
 from pastel_core.estimate.selfcheck import camera_check
 from pastel_core.evaluate.holdout import HoldoutConfig, holdout_indices, split_holdout
 from pastel_core.fileio.store import ArtifactStore
@@ -57,18 +64,39 @@ def _checked(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore) ->
     return scene.model_copy(update={"camera_check": check})
 
 
+def _refuse_parallax(parallax: Parallax, cfg: EstimateConfig, why: str) -> None:
+    """A ``StageError`` unless the clip's measured parallax says its camera only turns (``rotation.py``); a
+    limit of 1 (the whole image side) turns the test off, for an unmeasured parallax too."""
+    if cfg.rotation_max_parallax >= 1:
+        return
+    fix = ("Give the clip's cameras (a COLMAP project or a transforms.json folder), or set "
+           "estimate.rotation_max_parallax=1 to model it as a turning camera anyway")
+    if parallax.largest is None:
+        raise StageError(f"{why}; and the camera's parallax cannot be measured (no frame gap has {MIN_PAIRS} "
+                         f"pairs of frames with {MIN_MATCHES} epipolar-consistent SIFT matches: frames too small or "
+                         "too blurred, see ingest.casual.max_side_px), so nothing says that the camera only turns, "
+                         f"which the rotation-only fallback assumes. {fix}")
+    gap, value = parallax.largest
+    if value > cfg.rotation_max_parallax:
+        raise StageError(f"{why}; and the camera does not only turn: its static matches {gap} frames apart leave "
+                         f"a parallax of {100 * value:.2f}% of the longer side to their best homography (a camera "
+                         f"that only turns leaves under {100 * cfg.rotation_max_parallax:g}%, "
+                         "estimate.rotation_max_parallax), so the rotation-only fallback would misplace the frames. "
+                         f"{fix}")
+
+
 def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactStore, rgb: np.ndarray, why: str,
                    progress) -> SceneArtifact:
     """The scene as shot by a camera that only rotates (``estimate/rotation.py``), when SfM failed; with the
     dataset's intrinsics, else the user's field of view (``ingest.casual.fov_deg``), else a default."""
-    log.warning("%s; falling back to a camera that only rotates", why)
     train, hint = scene.splits["train"], scene.fov_hint_deg
     known_K = None if train.intrinsics is None else store.get_array(train.intrinsics)
     fov_entry = {}
     if known_K is None and hint is not None:
         known_K = pinhole_from_fov(hint, train.width, train.height, len(rgb))
         fov_entry = {"intrinsics": f"ingest.casual.fov_deg = {hint:g}"}
-    result = rotation_only_poses(rgb, known_K, scene.source.name)
+    features = sift_features(rgb)
+    result = rotation_only_poses(rgb, known_K, scene.source.name, features=features)
     rotations = result.cam_from_world[:, :3, :3]
     span_deg = float(rotation_angles_deg(rotations, np.broadcast_to(rotations[0], rotations.shape)).max())
     if span_deg < cfg.static_camera_deg:
@@ -76,6 +104,10 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
                          f"parallax and the views turn by {span_deg:.2f} deg at most over {len(rgb)} frames): "
                          "nothing beyond the first view can be reconstructed; a static camera needs the scene's "
                          "depth and poses (DyCheck, Kubric-4D)")
+    parallax = clip_parallax(features, max(train.width, train.height))
+    _refuse_parallax(parallax, cfg, why)
+    log.warning("%s; falling back to a camera that only rotates (parallax %s)", why,
+                parallax.describe())
     depth = np.ones(rgb.shape[:3], np.float32)
     updates = {
         "cam_from_world": store.put_array(result.cam_from_world, "cam_from_world float64 [N, 4, 4], OpenCV, "
@@ -84,6 +116,7 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
         "depth_m": store.put_array(depth, "z-depth float32 [N, H, W], constant 1 scene unit (rotation only)"),
     }
     estimated = {**scene.estimated, "poses": f"rotation-only fallback ({why.split(': ', 1)[-1].split(';')[0]}; "
+                                             f"parallax {parallax.describe()}; "
                                              f"median homography inliers {np.median(result.inlier_fractions):.0%}, "
                                              f"{result.num_held} pairs held)",
                  "depth": "constant (rotation only)", **fov_entry}

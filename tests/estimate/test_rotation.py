@@ -1,4 +1,5 @@
-"""The rotation-only fallback on frames related by known rotations, and on the real cockatoo video."""
+"""The rotation-only fallback on frames related by known rotations, and on the real cockatoo video; the
+parallax that decides whether it may be taken, against the true correspondences of a real RGB-D sequence."""
 
 from pathlib import Path
 
@@ -8,7 +9,9 @@ import pytest
 import torch
 
 from pastel_core.errors import StageError
-from pastel_core.estimate.rotation import project_to_rotation, rotation_only_poses
+from pastel_core.estimate.masks import rigid_flow
+from pastel_core.estimate.poses import ColmapConfig
+from pastel_core.estimate.rotation import clip_parallax, project_to_rotation, rotation_only_poses, sift_features
 from pastel_core.estimate.stage import EstimateConfig, estimate_stage
 from pastel_core.evaluate.holdout import HoldoutConfig
 from pastel_core.fileio.images import read_png
@@ -18,6 +21,7 @@ from pastel_core.geometry.se3 import axis_angle_to_rotmat
 from pastel_core.scenes.casual import CasualConfig
 from pastel_core.scenes.source import describe_scene
 from pastel_core.scenes.stage import IngestConfig, ingest_stage
+from pastel_core.synth import export
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -32,22 +36,92 @@ def test_project_to_rotation():
     assert np.linalg.det(project_to_rotation(np.diag([1.0, 1.0, -1.0]))) > 0
 
 
-def test_rotations_of_a_camera_that_only_turns_are_recovered():
+def _turned(steps):
+    """A real photo as seen by a camera that turns by ``steps`` (axis-angle each), and the true rotations."""
     photo = read_png(DATA / "rgbd" / "TUM_color.png")[..., :3]
     K = intrinsics_matrix(525.0, 525.0, 319.5, 239.5).numpy()
-    steps = [_rot([0.0, np.radians(3.0), 0.0]), _rot([np.radians(2.0), 0.0, np.radians(1.0)])]
     truth = [np.eye(3)]
     frames = [photo]
     for step in steps:
-        truth.append(step @ truth[-1])
+        truth.append(_rot(step) @ truth[-1])
         H = K @ truth[-1] @ np.linalg.inv(K)  # frame 0's pixels into the turned camera
         frames.append(cv2.warpPerspective(photo, H, (640, 480), flags=cv2.INTER_LINEAR))
-    result = rotation_only_poses(np.stack(frames), K[None].repeat(3, 0))
+    return np.stack(frames), K, truth
+
+
+def test_rotations_of_a_camera_that_only_turns_are_recovered():
+    frames, K, truth = _turned([[0.0, np.radians(3.0), 0.0], [np.radians(2.0), 0.0, np.radians(1.0)]])
+    result = rotation_only_poses(frames, K[None].repeat(3, 0))
     for estimate, true in zip(result.cam_from_world[:, :3, :3], truth, strict=True):
         angle = np.degrees(np.arccos(np.clip((np.trace(estimate.T @ true) - 1) / 2, -1, 1)))
         assert angle < 0.1
     np.testing.assert_allclose(result.cam_from_world[:, :3, 3], 0.0)
     assert result.num_held == 0
+
+
+def _icl():
+    """ICL-NUIM's five frames (a camera that moves): RGB, metric depth, K, true cam_from_world."""
+    icl = DATA / "rgbd" / "icl"
+    rgb = np.stack([cv2.imread(str(icl / "color" / f"{i:05d}.jpg"))[..., ::-1] for i in range(5)])
+    depth = np.stack([cv2.imread(str(icl / "depth" / f"{i:05d}.png"), cv2.IMREAD_UNCHANGED) for i in range(5)])
+    lines = (icl / "trajectory.log").read_text().split("\n")
+    world_from_cam = [np.array([[float(x) for x in lines[5 * k + 1 + r].split()] for r in range(4)])
+                      for k in range(5)]
+    K = np.array([[525.0, 0, 319.5], [0, 525.0, 239.5], [0, 0, 1]])
+    return (np.ascontiguousarray(rgb), depth.astype(np.float32) / 1000.0, K,
+            np.stack([np.linalg.inv(m) for m in world_from_cam]))
+
+
+def _true_parallax(features, depth, K, poses, gap):
+    """The parallax of the true correspondences (depth and poses) at frame i's SIFT keypoints, measured as
+    ``clip_parallax`` defines it, median over the pairs ``gap`` apart (a fraction of the 640 px side)."""
+    values = []
+    for i in range(len(depth) - gap):
+        flow = rigid_flow(depth[i], K, K, poses[i + gap] @ np.linalg.inv(poses[i]))
+        a = np.array([k.pt for k in features[i][0]])
+        x, y = np.round(a).astype(int).T
+        b = a + flow[y, x]
+        ok = (depth[i][y, x] > 0) & np.isfinite(b).all(1) & (b >= 0).all(1) & (b[:, 0] < 640) & (b[:, 1] < 480)
+        H, _ = cv2.findHomography(a[ok], b[ok], cv2.LMEDS)
+        values.append(np.median(np.linalg.norm(cv2.perspectiveTransform(a[ok][None], H)[0] - b[ok], axis=1)))
+    return float(np.median(values)) / 640
+
+
+def test_parallax_is_noise_for_a_turning_camera_and_the_true_geometry_s_for_a_moving_one():
+    turning, _, _ = _turned([[0.0, np.radians(2.0), 0.0]] * 4)
+    still = clip_parallax(sift_features(turning), 640)
+    assert set(still.by_gap) == {1, 2} and still.largest[1] < 2e-4  # under 0.13 px: warping's resampling
+    rgb, depth, K, poses = _icl()
+    features = sift_features(rgb)
+    moving = clip_parallax(features, 640)
+    assert moving.pairs == {1: 4, 2: 3, 4: 1, 8: 0} and set(moving.by_gap) == {1, 2}  # gap 4: one pair, no figure
+    for gap in (1, 2):  # within 35% of the truth's (0.12% of the side one frame apart; matched keypoints
+        # are a subset of those the truth is measured at)
+        assert moving.by_gap[gap] == pytest.approx(_true_parallax(features, depth, K, poses, gap), rel=0.35)
+    assert moving.by_gap[2] > 1.3 * moving.by_gap[1]  # it grows with the baseline; noise would not
+    assert "frames apart" in moving.describe() and clip_parallax(features[:1], 640).describe() == "not measured"
+
+
+def test_a_real_handheld_turning_shot_passes_the_parallax_gate(tmp_path):
+    store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
+    scene = ingest_stage(describe_scene(DATA / "video" / "realshort.mp4"),
+                         IngestConfig(casual=CasualConfig(max_side_px=160)), store)
+    parallax = clip_parallax(sift_features(np.asarray(store.get_array(scene.splits["train"].rgb))), 160)
+    assert set(parallax.by_gap) == {1, 2, 4, 8}
+    assert parallax.largest[1] < EstimateConfig().rotation_max_parallax
+
+
+def test_a_moving_camera_that_sfm_cannot_place_is_refused_not_modelled_as_turning(tiny_scene, tmp_path):
+    store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
+    folder = export.export_images(tiny_scene, tmp_path / "frames")  # the tiny scene's camera moves along an arc
+    scene = ingest_stage(describe_scene(folder), IngestConfig(), store)
+    failing = ColmapConfig(init_min_inliers=100_000)  # SfM finds no initial pair
+    with pytest.raises(StageError, match=r"does not only turn: its static matches \d frames apart leave a "
+                                         r"parallax of 0\.\d\d% .*estimate\.rotation_max_parallax=1"):
+        estimate_stage(scene, EstimateConfig(colmap=failing), HoldoutConfig(), store)
+    forced = estimate_stage(scene, EstimateConfig(colmap=failing, rotation_max_parallax=1), HoldoutConfig(), store)
+    assert forced.poses_method == "rotation_only" and "frames apart; median homography" in forced.estimated["poses"]
+    assert not forced.camera_check.trusted  # what the fallback makes of a moving camera, flagged after the fact
 
 
 def test_a_blank_clip_is_a_clear_error():
@@ -59,7 +133,9 @@ def test_the_cockatoo_video_falls_back_to_a_rotating_camera(tmp_path):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
     cfg = IngestConfig(casual=CasualConfig(frame_step=10, max_frames=16, max_side_px=240))
     scene = ingest_stage(describe_scene(DATA / "video" / "cockatoo.mp4"), cfg, store)
-    out = estimate_stage(scene, EstimateConfig(), HoldoutConfig(), store)
+    # its parallax, from SIFT matches that lie mostly on the bird, is 0.26 to 0.52% of the side depending on the
+    # frame step and size: it straddles the gate, which this test is not about
+    out = estimate_stage(scene, EstimateConfig(rotation_max_parallax=1), HoldoutConfig(), store)
     assert out.estimated["poses"].startswith("rotation-only fallback (structure from motion registered")
     assert out.estimated["depth"] == "constant (rotation only)" and not out.metric_scale
     assert (out.poses_method, out.registered_fraction) == ("rotation_only", 0.0)

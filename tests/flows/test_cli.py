@@ -80,9 +80,15 @@ def test_help_lists_every_parameter_and_bad_overrides_are_one_line(tiny_scene, t
 def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
     """The casual-video path end to end: no poses, intrinsics, depth or masks come with the video."""
     video = ROOT / "tests" / "data" / "video" / "cockatoo.mp4"
+    small = ("--set", "ingest.casual.frame_step=20", "--set", "ingest.casual.max_side_px=160")
+    # SfM cannot place the clip, and at 160x90 no frame pairs share enough SIFT matches to show that the
+    # camera only turns: the rotation-only fallback is refused, with the way out
+    refused = pastel("run", video, "--out", tmp_path / "refused", "--work", tmp_path / "w0", "--preset", "smoke",
+                     *small, "--no-progress", cwd=tmp_path)
+    assert refused.returncode != 0 and "parallax cannot be measured" in refused.stderr
+    assert "estimate.rotation_max_parallax=1" in refused.stderr
     result = pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "w", "--preset", "smoke",
-                     "--set", "ingest.casual.frame_step=20", "--set", "ingest.casual.max_side_px=160",
-                     "--no-progress", cwd=tmp_path)
+                     *small, "--set", "estimate.rotation_max_parallax=1", "--no-progress", cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert [s["status"] for s in report["stages"]] == ["completed"] * 10

@@ -31,8 +31,9 @@ from typing import no_type_check
 
 import numba
 import numpy as np
+from llvmlite import ir
 from numba import njit, prange
-from numba.extending import overload
+from numba.extending import intrinsic, overload
 
 import pastel_core.parallel  # noqa: F401  (the threading layer, before any kernel compiles)
 from pastel_core.gaussians.rasterize.project import ALPHA_MIN
@@ -54,6 +55,17 @@ def constants(dtype: np.dtype) -> np.ndarray:
     return np.array([LOG_ALPHA_MIN - 1, LOG_ALPHA_MIN, LOG_ALPHA_MAX, ALPHA_MAX, T_STOP, 0.0, 1.0, 0.5], dtype)
 
 
+@intrinsic
+def _pow2_of_integral(typingctx, n):
+    """``2 ** n`` for a float32 ``n`` that holds an integer in [-126, 127]: ``(n + 127) << 23`` read as a float,
+    the exponent field set directly (LLVM vectorises the conversion, shift and bit cast; a ``view`` would not)."""
+    def codegen(context, builder, signature, args):
+        i32 = ir.IntType(32)
+        biased = builder.add(builder.fptosi(args[0], i32), ir.Constant(i32, 127))
+        return builder.bitcast(builder.shl(biased, ir.Constant(i32, 23)), ir.FloatType())
+    return numba.types.float32(numba.types.float32), codegen
+
+
 @no_type_check
 def exp_lanes(x):  # pragma: no cover - replaced by the overload inside kernels
     """``exp(x)`` for ``x`` in [log(1/255) - 1, 0] (what the compositor evaluates), vectorisable."""
@@ -67,8 +79,8 @@ def _exp_lanes(x):
         @no_type_check
         def exp32(x):
             # Cody-Waite: x = n ln2 + r with n = round(x / ln2) in [-10, 0] and |r| <= ln2 / 2, ln2 split in
-            # two so that r is exact; exp(r) by its degree-7 Taylor polynomial (5e-9 relative there); 2^n by
-            # four selects (no integer bit tricks, which would stop vectorisation). About 1 ulp.
+            # two so that r is exact; exp(r) by its degree-7 Taylor polynomial (5e-9 relative there); 2^n
+            # written into the exponent field (an exact scaling). About 1 ulp.
             n = np.floor(x * np.float32(1.4426950408889634) + np.float32(0.5))
             r = (x - n * np.float32(0.693145751953125)) - n * np.float32(1.428606765330187e-06)
             p = np.float32(1.0 / 5040.0)
@@ -79,14 +91,7 @@ def _exp_lanes(x):
             p = p * r + np.float32(0.5)
             p = p * r + np.float32(1.0)
             p = p * r + np.float32(1.0)
-            m = -n
-            p = p * np.float32(1.0 / 256.0) if m >= np.float32(8.0) else p
-            m = m - np.float32(8.0) if m >= np.float32(8.0) else m
-            p = p * np.float32(1.0 / 16.0) if m >= np.float32(4.0) else p
-            m = m - np.float32(4.0) if m >= np.float32(4.0) else m
-            p = p * np.float32(0.25) if m >= np.float32(2.0) else p
-            m = m - np.float32(2.0) if m >= np.float32(2.0) else m
-            return p * np.float32(0.5) if m >= np.float32(1.0) else p
+            return p * _pow2_of_integral(n)
         return exp32
     return no_type_check(lambda x: math.exp(x))
 
@@ -125,12 +130,15 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
         for p in range(num_pix):
             dx, dy = px[p] - mx, py[p] - my
             a = _alpha(log_o - (ha * dx * dx + hc * dy * dy + cb * dx * dy), consts)
-            t_next = trans[p] * (one - a)
-            take = alive[p] > zero and t_next > t_stop
-            weight[p] = a * trans[p] if take else zero
-            alive[p] = one if take else zero
-            trans[p] = t_next if take else trans[p]
-            after_last[p] = after if take else after_last[p]
+            # Masked by arithmetic, every store unconditional: "x if take else x[p]" compiles to masked stores
+            # (vmaskmovps), which cost AMD's CPUs more than the rest of the loop (the kernel took 2.4x as
+            # long). Multiplying by on = 1 or 0 gives the same bits as the selects: t (1 - a 1) = t (1 - a).
+            t = trans[p]
+            on = one if (alive[p] > zero) & (t * (one - a) > t_stop) else zero
+            weight[p] = (a * t) * on
+            alive[p] = on
+            trans[p] = t * (one - a * on)
+            after_last[p] = max(after_last[p], after * np.int32(on))  # k only grows
         for c in range(num_feat):
             fc = feat[cam, g, c]
             for p in range(num_pix):

@@ -195,24 +195,24 @@ def test_gradcheck_through_rasterize_with_the_fused_backend():
 
 
 def test_the_float32_exponential_of_the_kernels():
-    """``exp_lanes`` (a polynomial in float32, so that it vectorises) against libm over the range the
-    compositor evaluates, log(1/255) - 1 .. 0 (about one ulp), and libm's own in float64."""
+    """``exp2_lanes`` (a polynomial in float32, so that it vectorises) against libm over the range the
+    compositor evaluates, log2(1/255) - log2(e) .. 0 (about one ulp), and numpy's own in float64."""
     import numba
     import numpy as np
 
-    from pastel_core.gaussians.rasterize.fused import LOG_ALPHA_MIN, exp_lanes
+    from pastel_core.gaussians.rasterize.fused import LOG2_E, LOG_ALPHA_MIN, exp2_lanes
 
     @numba.njit
     def apply(x):
         out = np.empty_like(x)
         for i in range(len(x)):
-            out[i] = exp_lanes(x[i])
+            out[i] = exp2_lanes(x[i])
         return out
 
-    x = np.linspace(LOG_ALPHA_MIN - 1, 0.0, 100001)
-    exact = np.exp(x.astype(np.float32).astype(np.float64))
+    x = np.linspace((LOG_ALPHA_MIN - 1) * LOG2_E, 0.0, 100001)
+    exact = np.exp2(x.astype(np.float32).astype(np.float64))
     assert np.max(np.abs(apply(x.astype(np.float32)) / exact - 1)) < 1.5e-7  # float32's ulp: 6e-8 to 1.2e-7
-    assert np.max(np.abs(apply(x) / np.exp(x) - 1)) < 1e-15
+    assert np.max(np.abs(apply(x) / np.exp2(x) - 1)) < 1e-15
 
 
 @pytest.mark.parametrize("backend", ["fused", "torch"])

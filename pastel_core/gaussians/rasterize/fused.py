@@ -20,9 +20,11 @@ transmittance to <= 1e-4; no gradient through a clamped alpha.
 
 Vectorisation: the loops run over a tile's pixels for one Gaussian at a
 time (64 lanes for 8x8 tiles), branch-free, so that LLVM turns them into SIMD
-code; ``exp`` is ``exp_lanes`` below in float32 (a polynomial that
-vectorises, where libm's scalar ``expf`` would not) and libm's in float64 (the
-tests compare float64 runs with the dense reference to 1e-10). Transmittance,
+code. The exponent is evaluated in base 2 (its coefficients times log2(e),
+once per pair), ``alpha = 2 ** (E log2(e))``: ``exp2_lanes`` below in float32
+(a polynomial that vectorises, where libm's scalar ``expf`` would not; base 2
+needs no Cody-Waite reduction) and numpy's ``exp2`` in float64 (the tests
+compare float64 runs with the dense reference to 1e-10). Transmittance,
 suffix sums and accumulators stay in the input's precision.
 """
 
@@ -41,18 +43,22 @@ from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, T_STOP
 
 LOG_ALPHA_MIN = math.log(ALPHA_MIN)
 LOG_ALPHA_MAX = math.log(ALPHA_MAX)
+LOG2_E = 1.0 / math.log(2.0)
 # No fast-math flags: with reassociation or FMA contraction allowed, the code Numba compiles in a process and
 # the code it loads from its cache gave different roundings (a resumed run would then differ from an
-# uninterrupted one); IEEE arithmetic makes every build compute the same bits. The pixel loops still vectorise
+# uninterrupted one); IEEE arithmetic makes every build compute the same bits. The exponential's fused
+# multiply-adds are written out (``_fma``), so every build fuses the same ones. The pixel loops still vectorise
 # (they carry no dependence from pixel to pixel); the sums over a tile's pixels in the backward do not.
 _FAST = False
 _ALIVE_CHECK = 16  # Gaussians between checks whether a tile's pixels have all stopped
 
 
 def constants(dtype: np.dtype) -> np.ndarray:
-    """The compositor's constants in the kernels' dtype (a float64 literal would promote float32 lanes):
-    log(1/255) - 1 (the floor of the exponent), log(1/255), log(0.999), 0.999, the stop 1e-4, 0, 1 and 1/2."""
-    return np.array([LOG_ALPHA_MIN - 1, LOG_ALPHA_MIN, LOG_ALPHA_MAX, ALPHA_MAX, T_STOP, 0.0, 1.0, 0.5], dtype)
+    """The compositor's constants in the kernels' dtype (a float64 literal would promote float32 lanes), the
+    exponents in base 2: log2(1/255) - log2(e) (the floor of the exponent), log2(1/255), log2(0.999), 0.999,
+    the stop 1e-4, 0, 1, 1/2 and log2(e)."""
+    return np.array([(LOG_ALPHA_MIN - 1) * LOG2_E, LOG_ALPHA_MIN * LOG2_E, LOG_ALPHA_MAX * LOG2_E, ALPHA_MAX,
+                     T_STOP, 0.0, 1.0, 0.5, LOG2_E], dtype)
 
 
 @intrinsic
@@ -66,43 +72,47 @@ def _pow2_of_integral(typingctx, n):
     return numba.types.float32(numba.types.float32), codegen
 
 
-@no_type_check
-def exp_lanes(x):  # pragma: no cover - replaced by the overload inside kernels
-    """``exp(x)`` for ``x`` in [log(1/255) - 1, 0] (what the compositor evaluates), vectorisable."""
-    return math.exp(x)
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a b + c`` rounded once (LLVM's ``fma``, whatever the CPU: its instruction, else libm's ``fma``)."""
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+    return a(a, a, a), codegen
 
 
-@overload(exp_lanes, inline="always")
 @no_type_check
-def _exp_lanes(x):
+def exp2_lanes(x):  # pragma: no cover - replaced by the overload inside kernels
+    """``2 ** x`` for ``x`` in [log2(1/255) - log2(e), 0] (what the compositor evaluates), vectorisable."""
+    return 2.0**x
+
+
+@overload(exp2_lanes, inline="always")
+@no_type_check
+def _exp2_lanes(x):
     if isinstance(x, numba.types.Float) and x.bitwidth == 32:
+        c = [np.float32(math.log(2.0) ** k / math.factorial(k)) for k in range(8)]
+        c0, c1, c2, c3, c4, c5, c6, c7 = c
+
         @no_type_check
-        def exp32(x):
-            # Cody-Waite: x = n ln2 + r with n = round(x / ln2) in [-10, 0] and |r| <= ln2 / 2, ln2 split in
-            # two so that r is exact; exp(r) by its degree-7 Taylor polynomial (5e-9 relative there); 2^n
-            # written into the exponent field (an exact scaling). About 1 ulp.
-            n = np.floor(x * np.float32(1.4426950408889634) + np.float32(0.5))
-            r = (x - n * np.float32(0.693145751953125)) - n * np.float32(1.428606765330187e-06)
-            p = np.float32(1.0 / 5040.0)
-            p = p * r + np.float32(1.0 / 720.0)
-            p = p * r + np.float32(1.0 / 120.0)
-            p = p * r + np.float32(1.0 / 24.0)
-            p = p * r + np.float32(1.0 / 6.0)
-            p = p * r + np.float32(0.5)
-            p = p * r + np.float32(1.0)
-            p = p * r + np.float32(1.0)
+        def exp2_32(x):
+            # x = n + r with n = round(x) in [-9, 0] and |r| <= 1/2 exact; 2^r = exp(r ln2) by its degree-7
+            # Taylor polynomial (5e-9 relative there, Horner with fused multiply-adds); 2^n written into the
+            # exponent field (an exact scaling). About 1 ulp.
+            n = np.floor(x + np.float32(0.5))
+            r = x - n
+            p = _fma(_fma(_fma(_fma(_fma(_fma(_fma(c7, r, c6), r, c5), r, c4), r, c3), r, c2), r, c1), r, c0)
             return p * _pow2_of_integral(n)
-        return exp32
-    return no_type_check(lambda x: math.exp(x))
+        return exp2_32
+    return no_type_check(lambda x: np.exp2(x))
 
 
 @njit(inline="always", nogil=True)
 @no_type_check
-def _alpha(log_a, consts):
-    """min(0.999, exp(log_a)), 0 below 1/255."""
+def _alpha(log2_a, consts):
+    """min(0.999, 2 ** log2_a), 0 below 1/255."""
     floor, lo, amax, zero = consts[0], consts[1], consts[3], consts[5]
-    a = min(exp_lanes(max(min(log_a, zero), floor)), amax)
-    return a if log_a >= lo else zero
+    a = min(exp2_lanes(max(min(log2_a, zero), floor)), amax)
+    return a if log2_a >= lo else zero
 
 
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
@@ -111,7 +121,7 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
                   consts, out, t_final, last, px, py, trans, alive, weight, acc, after_last):
     """Tile ``i`` of ``composite_forward``; the rest are its scratch arrays (one tile's pixels)."""
     num_pix, num_feat = out.shape[1], out.shape[2]
-    t_stop, zero, one, half = consts[4], consts[5], consts[6], consts[7]
+    t_stop, zero, one, half, log2_e = consts[4], consts[5], consts[6], consts[7], consts[8]
     s, e = start[i], start[i + 1]
     cam = i // per_image
     ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
@@ -125,8 +135,10 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
     for k in range(s, e):
         g = gaussian[k]
         after = np.int32(k + 1)
-        mx, my, log_o = means2d[cam, g, 0], means2d[cam, g, 1], log_opacity[g]
-        ha, cb, hc = conics[cam, g, 0] * half, conics[cam, g, 1], conics[cam, g, 2] * half
+        # the exponent in base 2: its coefficients times log2(e)
+        mx, my, log_o = means2d[cam, g, 0], means2d[cam, g, 1], log_opacity[g] * log2_e
+        ha, cb, hc = conics[cam, g, 0] * (half * log2_e), conics[cam, g, 1] * log2_e, conics[cam, g, 2] * (
+            half * log2_e)
         for p in range(num_pix):
             dx, dy = px[p] - mx, py[p] - my
             a = _alpha(log_o - (ha * dx * dx + hc * dy * dy + cb * dx * dy), consts)
@@ -182,7 +194,7 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
     """Tile ``i`` of ``composite_backward``. Scratch: per pixel (padded to ``4 q``, ``q = lanes.shape[1]``; the
     padding composites nothing, so adds exact zeros) and ``lanes`` [6 + F - 1, q], the per-lane partial sums."""
     num_pix, num_feat = grad_out.shape[1], grad_out.shape[2]
-    hi, zero, one, half = consts[2], consts[5], consts[6], consts[7]
+    hi, zero, one, half, log2_e = consts[2], consts[5], consts[6], consts[7], consts[8]
     s = start[i]
     end = s
     for p in range(num_pix):
@@ -204,9 +216,9 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
     for k in range(end - 1, s - 1, -1):
         n = gaussian[k]
         k32 = np.int32(k)
-        mx, my, log_o = means2d[cam, n, 0], means2d[cam, n, 1], log_opacity[n]
+        mx, my, log_o = means2d[cam, n, 0], means2d[cam, n, 1], log_opacity[n] * log2_e
         ca, cb, cc = conics[cam, n, 0], conics[cam, n, 1], conics[cam, n, 2]
-        ha, hc = ca * half, cc * half
+        ha, cb2, hc = ca * (half * log2_e), cb * log2_e, cc * (half * log2_e)  # the exponent in base 2
         for p in range(4 * q):
             g_dot_f[p] = zero
         for c in range(num_feat):
@@ -215,7 +227,7 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
                 g_dot_f[p] += g[c, p] * fc
         for p in range(4 * q):
             dx, dy = px[p] - mx, py[p] - my
-            log_a = log_o - (ha * dx * dx + hc * dy * dy + cb * dx * dy)
+            log_a = log_o - (ha * dx * dx + hc * dy * dy + cb2 * dx * dy)
             a = _alpha(log_a, consts)  # evaluated everywhere, then masked: a conditional load would not vectorise
             a = a if k32 < composited[p] else zero
             one_minus = one - a

@@ -100,7 +100,7 @@ def _composite(arrays, start, gaussian):
     per_image = tiles_x * tiles_y
     num_tiles, num_feat = num_cams * per_image, arrays["feat"].shape[-1]
     consts = fused.constants(np.dtype(np.float32))
-    out = np.empty((num_tiles, TILE * TILE, num_feat), np.float32)
+    out = np.empty((num_cams, HEIGHT, WIDTH, num_feat), np.float32)
     t_final = np.empty((num_tiles, TILE * TILE), np.float32)
     last = np.empty((num_tiles, TILE * TILE), np.int32)
     common = (arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start, gaussian, TILE,

@@ -120,7 +120,7 @@ def _alpha(log2_a, consts):
 def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width, height,
                   consts, out, t_final, last, px, py, trans, alive, weight, acc, after_last):
     """Tile ``i`` of ``composite_forward``; the rest are its scratch arrays (one tile's pixels)."""
-    num_pix, num_feat = out.shape[1], out.shape[2]
+    num_pix, num_feat = t_final.shape[1], out.shape[3]
     t_stop, zero, one, half, log2_e = consts[4], consts[5], consts[6], consts[7], consts[8]
     s, e = start[i], start[i + 1]
     cam = i // per_image
@@ -164,18 +164,21 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
     for p in range(num_pix):
         t_final[i, p] = trans[p]
         last[i, p] = after_last[p]
-        for c in range(num_feat):
-            out[i, p, c] = acc[c, p]
+        x, y = ox + p % tile, oy + p // tile
+        if x < width and y < height:
+            for c in range(num_feat):
+                out[cam, y, x, c] = acc[c, p]
 
 
 @njit(parallel=True, nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width, height,
                       consts, out, t_final, last):
-    """Per tile ``i`` (pairs ``start[i]:start[i + 1]``, front to back): ``out[i, p, c] = sum w feat[cam, g, c]``
-    (the last feature channel is 1: alpha), and ``t_final[i, p]`` and ``last[i, p]`` (one past the last pair
-    composited) for the backward."""
-    num_tiles, num_pix, num_feat = out.shape
+    """Per tile ``i`` (pairs ``start[i]:start[i + 1]``, front to back) and its pixel ``p`` at (x, y) of camera
+    ``cam``: ``out[cam, y, x, c] = sum w feat[cam, g, c]`` (the last feature channel is 1: alpha; written in
+    the image's own layout, which the losses then read contiguously), and ``t_final[i, p]`` and ``last[i, p]``
+    (one past the last pair composited) for the backward."""
+    (num_tiles, num_pix), num_feat = t_final.shape, out.shape[3]
     dtype = means2d.dtype
     for i in prange(num_tiles):
         # The index as int64: prange's is int64 where Numba types this function and uint64 in the parallel
@@ -193,7 +196,7 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
                    lanes):
     """Tile ``i`` of ``composite_backward``. Scratch: per pixel (padded to ``4 q``, ``q = lanes.shape[1]``; the
     padding composites nothing, so adds exact zeros) and ``lanes`` [6 + F - 1, q], the per-lane partial sums."""
-    num_pix, num_feat = grad_out.shape[1], grad_out.shape[2]
+    num_pix, (height, width, num_feat) = t_final.shape[1], grad_out.shape[1:]
     hi, zero, one, half, log2_e = consts[2], consts[5], consts[6], consts[7], consts[8]
     s = start[i]
     end = s
@@ -207,12 +210,14 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
     ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
     for p in range(4 * q):
         inside = p < num_pix
-        px[p], py[p] = ox + p % tile, oy + p // tile
+        x, y = ox + p % tile, oy + p // tile
+        px[p], py[p] = x, y
         trans[p] = t_final[i, p] if inside else one
         composited[p] = last[i, p] if inside else s
         later[p] = zero
+        in_image = inside and x < width and y < height
         for c in range(num_feat):
-            g[c, p] = grad_out[i, p, c] if inside else zero
+            g[c, p] = grad_out[cam, y, x, c] if in_image else zero
     for k in range(end - 1, s - 1, -1):
         n = gaussian[k]
         k32 = np.int32(k)
@@ -294,10 +299,10 @@ def _sum_lanes(lanes):
 @no_type_check
 def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
                        t_final, last, grad_out, pair_grad):
-    """Per pair ``k``, from ``grad_out`` [tiles, P, F]: ``pair_grad[k]`` = dL/d(mean x, mean y, conic a, b, c,
-    log opacity) and dL/df for the first F - 1 feature channels (the last, the ones, has none); every row is
-    written (``pair_grad`` may come uninitialised)."""
-    num_tiles, num_pix, num_feat = grad_out.shape
+    """Per pair ``k``, from ``grad_out`` [C, H, W, F] (the gradient of ``composite_forward``'s image):
+    ``pair_grad[k]`` = dL/d(mean x, mean y, conic a, b, c, log opacity) and dL/df for the first F - 1 feature
+    channels (the last, the ones, has none); every row is written (``pair_grad`` may come uninitialised)."""
+    (num_tiles, num_pix), num_feat = t_final.shape, grad_out.shape[3]
     dtype = means2d.dtype
     q = (num_pix + 3) // 4
     for i in prange(num_tiles):

@@ -35,36 +35,31 @@ class _Fused(torch.autograd.Function):
                                                width, height, numba.get_num_threads())
         consts = fused.constants(dtype)
         num_tiles, num_pix = num_cams * tiles_x * tiles_y, tile * tile
-        out = np.empty((num_tiles, num_pix, feat.shape[-1]), dtype)
+        out = np.empty((num_cams, height, width, feat.shape[-1]), dtype)
         t_final = np.empty((num_tiles, num_pix), dtype)
         last = np.empty((num_tiles, num_pix), np.int32)
         fused.composite_forward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
                                 gaussian, tile, tiles_x, tiles_x * tiles_y, width, height, consts, out, t_final, last)
-        ctx.arrays = (arrays, start, gaussian, consts, t_final, last, tile, tiles_x, tiles_y, per_cam)
+        ctx.arrays = (arrays, start, gaussian, consts, t_final, last, tile, tiles_x, tiles_x * tiles_y, per_cam)
         ctx.save_for_backward(opacities)
-        image = torch.from_numpy(out).reshape(num_cams, tiles_y, tiles_x, tile, tile, -1).transpose(2, 3)
-        return image.reshape(num_cams, tiles_y * tile, tiles_x * tile, -1)[:, :height, :width]
+        return torch.from_numpy(out)
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_image: Tensor):
-        arrays, start, gaussian, consts, t_final, last, tile, tiles_x, tiles_y, per_cam = ctx.arrays
+        arrays, start, gaussian, consts, t_final, last, tile, tiles_x, per_image, per_cam = ctx.arrays
         (opacities,) = ctx.saved_tensors
-        num_cams, height, width = grad_image.shape[:3]
         dtype = arrays["means2d"].dtype
-        padded = grad_image.new_zeros(num_cams, tiles_y * tile, tiles_x * tile, grad_image.shape[-1])
-        padded[:, :height, :width] = grad_image
-        grad_tiles = padded.reshape(num_cams, tiles_y, tile, tiles_x, tile, -1).transpose(2, 3)
-        grad_tiles = _numpy(grad_tiles.reshape(num_cams * tiles_x * tiles_y, tile * tile, -1).to(opacities.dtype))
-        num_feat = grad_tiles.shape[-1]
+        grad_out = _numpy(grad_image.to(opacities.dtype))
+        num_feat = grad_out.shape[-1]
         pair_grad = np.empty((len(gaussian), 5 + num_feat), dtype)
         fused.composite_backward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
-                                 gaussian, tile, tiles_x, tiles_x * tiles_y, consts, t_final, last, grad_tiles,
+                                 gaussian, tile, tiles_x, per_image, consts, t_final, last, grad_out,
                                  pair_grad)
         shape = arrays["means2d"].shape[:2]
         grads = (np.zeros((*shape, 2), dtype), np.zeros((*shape, 3), dtype), np.zeros(shape[1], dtype),
                  np.zeros((*shape, num_feat - 1), dtype))
-        fused.scatter_pair_grads(pair_grad, start, gaussian, tiles_x * tiles_y, *grads)
+        fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)
         grad_means2d, grad_conics, grad_log_opacity, grad_feat = (torch.from_numpy(g) for g in grads)
         grad_colors = grad_feat[..., :-1] if per_cam else grad_feat[..., :-1].sum(0)
         # dL/do = dL/dlog(o) / o, only where some pair was composited (a Gaussian of opacity 0 has none, and

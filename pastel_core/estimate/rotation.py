@@ -44,7 +44,7 @@ MIN_PAIRS = 3  # measured pairs a gap needs for its median to count
 class Parallax:
     """A clip's parallax: per frame gap, the median over its measured pairs (fraction of the longer side)."""
 
-    by_gap: dict[int, float]  # only the gaps where at least one pair was measured
+    by_gap: dict[int, float]  # only the gaps where at least MIN_PAIRS pairs were measured
     pairs: dict[int, int]  # gap -> pairs measured (of those sampled)
 
     @property

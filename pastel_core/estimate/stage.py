@@ -106,8 +106,7 @@ def _rotation_only(scene: SceneArtifact, cfg: EstimateConfig, store: ArtifactSto
                          "depth and poses (DyCheck, Kubric-4D)")
     parallax = clip_parallax(features, max(train.width, train.height))
     _refuse_parallax(parallax, cfg, why)
-    log.warning("%s; falling back to a camera that only rotates (parallax %s)", why,
-                parallax.describe())
+    log.warning("%s; falling back to a camera that only rotates (parallax %s)", why, parallax.describe())
     depth = np.ones(rgb.shape[:3], np.float32)
     updates = {
         "cam_from_world": store.put_array(result.cam_from_world, "cam_from_world float64 [N, 4, 4], OpenCV, "

@@ -82,10 +82,12 @@ def test_run_on_the_real_cockatoo_video_estimates_everything(tmp_path):
     video = ROOT / "tests" / "data" / "video" / "cockatoo.mp4"
     small = ("--set", "ingest.casual.frame_step=20", "--set", "ingest.casual.max_side_px=160")
     # SfM cannot place the clip, and at 160x90 no frame pairs share enough SIFT matches to show that the
-    # camera only turns: the rotation-only fallback is refused, with the way out
+    # camera only turns (SIFT's features differ between CPUs: where a few pairs do, their parallax is above
+    # the limit): the rotation-only fallback is refused, with the way out
     refused = pastel("run", video, "--out", tmp_path / "refused", "--work", tmp_path / "w0", "--preset", "smoke",
                      *small, "--no-progress", cwd=tmp_path)
-    assert refused.returncode != 0 and "parallax cannot be measured" in refused.stderr
+    assert refused.returncode != 0, refused.stderr[-2000:]
+    assert "parallax cannot be measured" in refused.stderr or "does not only turn" in refused.stderr
     assert "estimate.rotation_max_parallax=1" in refused.stderr
     result = pastel("run", video, "--out", tmp_path / "out", "--work", tmp_path / "w", "--preset", "smoke",
                      *small, "--set", "estimate.rotation_max_parallax=1", "--no-progress", cwd=tmp_path)

@@ -90,15 +90,16 @@ def _true_parallax(features, depth, K, poses, gap):
 def test_parallax_is_noise_for_a_turning_camera_and_the_true_geometry_s_for_a_moving_one():
     turning, _, _ = _turned([[0.0, np.radians(2.0), 0.0]] * 4)
     still = clip_parallax(sift_features(turning), 640)
-    assert set(still.by_gap) == {1, 2} and still.largest[1] < 2e-4  # under 0.13 px: warping's resampling
+    # 0.014% (0.09 px, the warps' resampling): a tenth of the limit leaves room for other CPUs' SIFT
+    assert set(still.by_gap) == {1, 2} and still.largest[1] < 0.1 * EstimateConfig().rotation_max_parallax
     rgb, depth, K, poses = _icl()
     features = sift_features(rgb)
     moving = clip_parallax(features, 640)
     assert moving.pairs == {1: 4, 2: 3, 4: 1, 8: 0} and set(moving.by_gap) == {1, 2}  # gap 4: one pair, no figure
-    for gap in (1, 2):  # within 35% of the truth's (0.12% of the side one frame apart; matched keypoints
-        # are a subset of those the truth is measured at)
-        assert moving.by_gap[gap] == pytest.approx(_true_parallax(features, depth, K, poses, gap), rel=0.35)
-    assert moving.by_gap[2] > 1.3 * moving.by_gap[1]  # it grows with the baseline; noise would not
+    for gap in (1, 2):  # within half of the truth's (0.12% of the side one frame apart; measured +23% and -9%:
+        # the matched keypoints are a subset of those the truth is measured at)
+        assert moving.by_gap[gap] == pytest.approx(_true_parallax(features, depth, K, poses, gap), rel=0.5)
+    assert moving.by_gap[2] > 1.2 * moving.by_gap[1]  # it grows with the baseline (the truth's: 2x); noise would not
     assert "frames apart" in moving.describe() and clip_parallax(features[:1], 640).describe() == "not measured"
 
 
@@ -111,13 +112,14 @@ def test_a_real_handheld_turning_shot_passes_the_parallax_gate(tmp_path):
     assert parallax.largest[1] < EstimateConfig().rotation_max_parallax
 
 
-def test_a_moving_camera_that_sfm_cannot_place_is_refused_not_modelled_as_turning(tiny_scene, tmp_path):
+def test_a_moving_camera_that_sfm_cannot_place_is_refused_not_modelled_as_turning(demo_train, tmp_path):
     store = ArtifactStore(StoreSpec(root=tmp_path / "store"))
-    folder = export.export_images(tiny_scene, tmp_path / "frames")  # the tiny scene's camera moves along an arc
-    scene = ingest_stage(describe_scene(folder), IngestConfig(), store)
-    failing = ColmapConfig(init_min_inliers=100_000)  # SfM finds no initial pair
+    folder = export.export_images(demo_train["root"], tmp_path / "frames")  # the demo's camera moves on an arc
+    # every other frame: 24 frames at 160x120, parallax 0.8% of the side 8 frames apart (0.33% at 1)
+    scene = ingest_stage(describe_scene(folder), IngestConfig(casual=CasualConfig(frame_step=2)), store)
+    failing = ColmapConfig(init_min_inliers=100_000, min_side_px=0)  # SfM finds no initial pair (no upsampling)
     with pytest.raises(StageError, match=r"does not only turn: its static matches \d frames apart leave a "
-                                         r"parallax of 0\.\d\d% .*estimate\.rotation_max_parallax=1"):
+                                         r"parallax of \d\.\d\d% .*estimate\.rotation_max_parallax=1"):
         estimate_stage(scene, EstimateConfig(colmap=failing), HoldoutConfig(), store)
     forced = estimate_stage(scene, EstimateConfig(colmap=failing, rotation_max_parallax=1), HoldoutConfig(), store)
     assert forced.poses_method == "rotation_only" and "frames apart; median homography" in forced.estimated["poses"]

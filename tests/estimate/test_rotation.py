@@ -59,19 +59,6 @@ def test_rotations_of_a_camera_that_only_turns_are_recovered():
     assert result.num_held == 0
 
 
-def _icl():
-    """ICL-NUIM's five frames (a camera that moves): RGB, metric depth, K, true cam_from_world."""
-    icl = DATA / "rgbd" / "icl"
-    rgb = np.stack([cv2.imread(str(icl / "color" / f"{i:05d}.jpg"))[..., ::-1] for i in range(5)])
-    depth = np.stack([cv2.imread(str(icl / "depth" / f"{i:05d}.png"), cv2.IMREAD_UNCHANGED) for i in range(5)])
-    lines = (icl / "trajectory.log").read_text().split("\n")
-    world_from_cam = [np.array([[float(x) for x in lines[5 * k + 1 + r].split()] for r in range(4)])
-                      for k in range(5)]
-    K = np.array([[525.0, 0, 319.5], [0, 525.0, 239.5], [0, 0, 1]])
-    return (np.ascontiguousarray(rgb), depth.astype(np.float32) / 1000.0, K,
-            np.stack([np.linalg.inv(m) for m in world_from_cam]))
-
-
 def _true_parallax(features, depth, K, poses, gap):
     """The parallax of the true correspondences (depth and poses) at frame i's SIFT keypoints, measured as
     ``clip_parallax`` defines it, median over the pairs ``gap`` apart (a fraction of the 640 px side)."""
@@ -87,12 +74,13 @@ def _true_parallax(features, depth, K, poses, gap):
     return float(np.median(values)) / 640
 
 
-def test_parallax_is_noise_for_a_turning_camera_and_the_true_geometry_s_for_a_moving_one():
+def test_parallax_is_noise_for_a_turning_camera_and_the_true_geometry_s_for_a_moving_one(icl):
     turning, _, _ = _turned([[0.0, np.radians(2.0), 0.0]] * 4)
     still = clip_parallax(sift_features(turning), 640)
     # 0.014% (0.09 px, the warps' resampling): a tenth of the limit leaves room for other CPUs' SIFT
     assert set(still.by_gap) == {1, 2} and still.largest[1] < 0.1 * EstimateConfig().rotation_max_parallax
-    rgb, depth, K, poses = _icl()
+    rgb, depth, Ks, poses = icl
+    K = Ks[0]
     features = sift_features(rgb)
     moving = clip_parallax(features, 640)
     assert moving.pairs == {1: 4, 2: 3, 4: 1, 8: 0} and set(moving.by_gap) == {1, 2}  # gap 4: one pair, no figure

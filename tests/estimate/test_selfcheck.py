@@ -2,11 +2,7 @@
 large with wrong ones, it pairs frames and composes poses the right way, and it measures only static
 pixels."""
 
-from pathlib import Path
-
-import cv2
 import numpy as np
-import pytest
 import torch
 
 from pastel_core.estimate.flow import make_flow
@@ -14,22 +10,7 @@ from pastel_core.estimate.masks import rigid_flow
 from pastel_core.estimate.selfcheck import camera_check, residual_flow
 from pastel_core.geometry.se3 import axis_angle_to_rotmat
 
-ICL = Path(__file__).resolve().parents[1] / "data" / "rgbd" / "icl"
 MAX_RELATIVE, MIN_USED = 0.005, 0.3  # the defaults of EstimateConfig
-
-
-@pytest.fixture(scope="module")
-def icl():
-    """ICL-NUIM's five frames: RGB, metric depth, K, and the true cam_from_world (from the world-from-camera
-    matrices of trajectory.log)."""
-    rgb = np.stack([cv2.imread(str(ICL / "color" / f"{i:05d}.jpg"))[..., ::-1] for i in range(5)])
-    depth = np.stack([cv2.imread(str(ICL / "depth" / f"{i:05d}.png"), cv2.IMREAD_UNCHANGED) for i in range(5)])
-    lines = (ICL / "trajectory.log").read_text().split("\n")
-    world_from_cam = [np.array([[float(x) for x in lines[5 * k + 1 + r].split()] for r in range(4)])
-                      for k in range(5)]
-    K = np.array([[525.0, 0, 319.5], [0, 525.0, 239.5], [0, 0, 1]])
-    return (np.ascontiguousarray(rgb), depth.astype(np.float32) / 1000.0, np.repeat(K[None], 5, 0),
-            np.stack([np.linalg.inv(m) for m in world_from_cam]))
 
 
 def _check(rgb, depth, K, poses, dynamic=None):

@@ -122,6 +122,7 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
     """Tile ``i`` of ``composite_forward``; the rest are its scratch arrays (one tile's pixels)."""
     num_pix, num_feat = t_final.shape[1], out.shape[3]
     t_stop, zero, one, half, log2_e = consts[4], consts[5], consts[6], consts[7], consts[8]
+    half_log2_e = half * log2_e
     s, e = start[i], start[i + 1]
     cam = i // per_image
     ox, oy = ((i % per_image) % tiles_x) * tile, ((i % per_image) // tiles_x) * tile
@@ -137,8 +138,7 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
         after = np.int32(k + 1)
         # the exponent in base 2: its coefficients times log2(e)
         mx, my, log_o = means2d[cam, g, 0], means2d[cam, g, 1], log_opacity[g] * log2_e
-        ha, cb, hc = conics[cam, g, 0] * (half * log2_e), conics[cam, g, 1] * log2_e, conics[cam, g, 2] * (
-            half * log2_e)
+        ha, cb, hc = conics[cam, g, 0] * half_log2_e, conics[cam, g, 1] * log2_e, conics[cam, g, 2] * half_log2_e
         for p in range(num_pix):
             dx, dy = px[p] - mx, py[p] - my
             a = _alpha(log_o - (ha * dx * dx + hc * dy * dy + cb * dx * dy), consts)
@@ -198,6 +198,7 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
     padding composites nothing, so adds exact zeros) and ``lanes`` [6 + F - 1, q], the per-lane partial sums."""
     num_pix, (height, width, num_feat) = t_final.shape[1], grad_out.shape[1:]
     hi, zero, one, half, log2_e = consts[2], consts[5], consts[6], consts[7], consts[8]
+    half_log2_e = half * log2_e
     s = start[i]
     end = s
     for p in range(num_pix):
@@ -223,7 +224,7 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
         k32 = np.int32(k)
         mx, my, log_o = means2d[cam, n, 0], means2d[cam, n, 1], log_opacity[n] * log2_e
         ca, cb, cc = conics[cam, n, 0], conics[cam, n, 1], conics[cam, n, 2]
-        ha, cb2, hc = ca * (half * log2_e), cb * log2_e, cc * (half * log2_e)  # the exponent in base 2
+        ha, cb2, hc = ca * half_log2_e, cb * log2_e, cc * half_log2_e  # the exponent in base 2
         for p in range(4 * q):
             g_dot_f[p] = zero
         for c in range(num_feat):

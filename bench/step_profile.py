@@ -151,9 +151,9 @@ class StepProfile:
         return run
 
     def _fused_backward(self, original):
-        def run(ctx, grad):
+        def run(ctx, *grads):
             start = time.perf_counter()
-            result = original(ctx, grad)
+            result = original(ctx, *grads)
             self._composite_backward = time.perf_counter() - start
             self.add("compositing", self._composite_backward)
             return result

@@ -94,32 +94,35 @@ def test_a_culled_pair_has_no_pixel_of_alpha_above_the_threshold(projected):
 
 
 def _composite(arrays, start, gaussian):
-    """Image sums and the Gaussians' gradients (of a fixed linear loss) from the fused kernels."""
+    """Images and the Gaussians' gradients (of a fixed linear loss) from the fused kernels."""
     num_cams, num = arrays["means2d"].shape[:2]
     tiles_x, tiles_y = math.ceil(WIDTH / TILE), math.ceil(HEIGHT / TILE)
     per_image = tiles_x * tiles_y
     num_tiles, num_feat = num_cams * per_image, arrays["feat"].shape[-1]
     consts = fused.constants(np.dtype(np.float32))
-    out = np.empty((num_cams, HEIGHT, WIDTH, num_feat), np.float32)
+    images = (np.empty((num_cams, HEIGHT, WIDTH, num_feat - 2), np.float32),
+              np.empty((num_cams, HEIGHT, WIDTH), np.float32), np.empty((num_cams, HEIGHT, WIDTH), np.float32))
     t_final = np.empty((num_tiles, TILE * TILE), np.float32)
     last = np.empty((num_tiles, TILE * TILE), np.int32)
     common = (arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start, gaussian, TILE,
               tiles_x, per_image)
-    fused.composite_forward(*common, WIDTH, HEIGHT, consts, out, t_final, last)
-    grad_out = np.random.default_rng(0).standard_normal(out.shape).astype(np.float32)
+    fused.composite_forward(*common, WIDTH, HEIGHT, consts, *images, t_final, last)
+    rng = np.random.default_rng(0)
+    image_grads = [rng.standard_normal(image.shape).astype(np.float32) for image in images]
     pair_grad = np.zeros((len(gaussian), 5 + num_feat), np.float32)
-    fused.composite_backward(*common, consts, t_final, last, grad_out, pair_grad)
+    fused.composite_backward(*common, consts, t_final, last, *image_grads, images[1], images[2], pair_grad)
     grads = (np.zeros((num_cams, num, 2), np.float32), np.zeros((num_cams, num, 3), np.float32),
              np.zeros(num, np.float32), np.zeros((num_cams, num, num_feat - 1), np.float32))
     fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)
-    return out, t_final, grads
+    return images, t_final, grads
 
 
 def test_culling_changes_no_bit_of_the_images_or_the_gradients(projected):
     arrays, _ = projected
     culled = _composite(arrays, *_bin(arrays))
     boxes = _composite(arrays, *_bin(arrays, _uncull(arrays)))
-    assert np.array_equal(culled[0], boxes[0]) and np.array_equal(culled[1], boxes[1])
+    assert all(np.array_equal(mine, theirs) for mine, theirs in zip(culled[0], boxes[0], strict=True))
+    assert np.array_equal(culled[1], boxes[1])
     for mine, theirs in zip(culled[2], boxes[2], strict=True):
         assert np.array_equal(mine, theirs)
 

@@ -187,7 +187,10 @@ def composite_tiles(proj: Projected, opacities: Tensor, colors: Tensor, width: i
     ``fused_kernels``: bin and composite with the Numba kernels of ``fused.py`` (CPU tensors only), else with
     torch ops in blocks of ``budget`` elements and chunks of ``chunk`` Gaussians."""
     if fused_kernels:
-        return _rendered(composite_fused(proj, opacities, colors, width, height, tile), colors.shape[-1], background)
+        colour, depth, alpha = composite_fused(proj, opacities, colors, width, height, tile)
+        if background is not None:
+            colour = colour + (1.0 - alpha)[..., None] * background
+        return Rendered(colour, depth, alpha)
     bins = bin_tiles(proj, width, height, tile)
     g, cam = bins.gaussian, bins.camera
     centres = bins.origin.to(proj.means2d.dtype) + (tile - 1) / 2

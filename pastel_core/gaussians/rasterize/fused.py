@@ -44,6 +44,7 @@ from pastel_core.gaussians.rasterize.reference import ALPHA_MAX, T_STOP
 LOG_ALPHA_MIN = math.log(ALPHA_MIN)
 LOG_ALPHA_MAX = math.log(ALPHA_MAX)
 LOG2_E = 1.0 / math.log(2.0)
+DEPTH_ALPHA_MIN = 1e-10  # depth = sum w z / max(alpha, this), as the other backends' ``clamp_min``
 # No fast-math flags: with reassociation or FMA contraction allowed, the code Numba compiles in a process and
 # the code it loads from its cache gave different roundings (a resumed run would then differ from an
 # uninterrupted one); IEEE arithmetic makes every build compute the same bits. The exponential's fused
@@ -56,9 +57,9 @@ _ALIVE_CHECK = 16  # Gaussians between checks whether a tile's pixels have all s
 def constants(dtype: np.dtype) -> np.ndarray:
     """The compositor's constants in the kernels' dtype (a float64 literal would promote float32 lanes), the
     exponents in base 2: log2(1/255) - log2(e) (the floor of the exponent), log2(1/255), log2(0.999), 0.999,
-    the stop 1e-4, 0, 1, 1/2 and log2(e)."""
+    the stop 1e-4, 0, 1, 1/2, log2(e), and the alpha below which the depth's divisor is clamped (1e-10)."""
     return np.array([(LOG_ALPHA_MIN - 1) * LOG2_E, LOG_ALPHA_MIN * LOG2_E, LOG_ALPHA_MAX * LOG2_E, ALPHA_MAX,
-                     T_STOP, 0.0, 1.0, 0.5, LOG2_E], dtype)
+                     T_STOP, 0.0, 1.0, 0.5, LOG2_E, DEPTH_ALPHA_MIN], dtype)
 
 
 @intrinsic
@@ -118,15 +119,15 @@ def _alpha(log2_a, consts):
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width, height,
-                  consts, out, t_final, last, px, py, trans, alive, count, acc, weight0, weight1):
+                  consts, rgb, depth, alpha, t_final, last, px, py, trans, alive, count, acc, weight0, weight1):
     """Tile ``i`` of ``composite_forward``; the rest are its scratch arrays (one tile's pixels).
 
     Two pairs per pass over the pixels: their exponentials are independent, so the two chains overlap, and
     each pixel's state is loaded and stored once per two pairs (1.4x faster than one pair per pass on this
     project's CPU benchmark). The pixel's arithmetic is the same, in the same order, as one pair at a time.
     """
-    num_pix, num_feat = t_final.shape[1], out.shape[3]
-    t_stop, zero, one, half, log2_e = consts[4], consts[5], consts[6], consts[7], consts[8]
+    num_pix, num_feat = t_final.shape[1], feat.shape[2]
+    t_stop, zero, one, half, log2_e, eps = consts[4], consts[5], consts[6], consts[7], consts[8], consts[9]
     half_log2_e = half * log2_e
     s, e = start[i], start[i + 1]
     cam = i // per_image
@@ -181,25 +182,31 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
         last[i, p] = s + np.int32(count[p])
         x, y = ox + p % tile, oy + p // tile
         if x < width and y < height:
-            for c in range(num_feat):
-                out[cam, y, x, c] = acc[c, p]
+            for c in range(num_feat - 2):
+                rgb[cam, y, x, c] = acc[c, p]
+            a = acc[num_feat - 1, p]
+            alpha[cam, y, x] = a
+            depth[cam, y, x] = acc[num_feat - 2, p] / max(a, eps)
 
 
 @njit(parallel=True, nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, width, height,
-                      consts, out, t_final, last):
+                      consts, rgb, depth, alpha, t_final, last):
     """Per tile ``i`` (pairs ``start[i]:start[i + 1]``, front to back) and its pixel ``p`` at (x, y) of camera
-    ``cam``: ``out[cam, y, x, c] = sum w feat[cam, g, c]`` (the last feature channel is 1: alpha; written in
-    the image's own layout, which the losses then read contiguously), and ``t_final[i, p]`` and ``last[i, p]``
-    (one past the last pair composited) for the backward."""
-    (num_tiles, num_pix), num_feat = t_final.shape, out.shape[3]
+    ``cam``, with ``s_c = sum w feat[cam, g, c]`` over the pairs: the colour ``rgb[cam, y, x, c] = s_c`` for
+    all but the last two feature channels, ``alpha[cam, y, x]`` the last one's (its feature is 1) and
+    ``depth[cam, y, x]`` the one before (sum w z) over ``max(alpha, 1e-10)``: three contiguous images, which the
+    losses then read without a copy and whose gradients need no scatter into a stacked image. And
+    ``t_final[i, p]`` and ``last[i, p]`` (one past the last pair composited) for the backward."""
+    (num_tiles, num_pix), num_feat = t_final.shape, feat.shape[2]
     dtype = means2d.dtype
     for i in prange(num_tiles):
         # The index as int64: prange's is int64 where Numba types this function and uint64 in the parallel
         # loop it builds, and the tile kernel would compile for both (its first compile took twice as long).
         _tile_forward(np.int64(i), means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image,
-                      width, height, consts, out, t_final, last, np.empty(num_pix, dtype), np.empty(num_pix, dtype),
+                      width, height, consts, rgb, depth, alpha, t_final, last, np.empty(num_pix, dtype),
+                      np.empty(num_pix, dtype),
                       np.empty(num_pix, dtype), np.empty(num_pix, dtype), np.empty(num_pix, dtype),
                       np.empty((num_feat, num_pix), dtype), np.empty(num_pix, dtype), np.empty(num_pix, dtype))
 
@@ -207,12 +214,12 @@ def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile,
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
-                   t_final, last, grad_out, pair_grad, px, py, trans, later, g_dot_f, grad_e, weight, composited, g,
-                   lanes):
+                   t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad, px, py, trans, later, g_dot_f,
+                   grad_e, weight, composited, g, lanes):
     """Tile ``i`` of ``composite_backward``. Scratch: per pixel (padded to ``4 q``, ``q = lanes.shape[1]``; the
     padding composites nothing, so adds exact zeros) and ``lanes`` [6 + F - 1, q], the per-lane partial sums."""
-    num_pix, (height, width, num_feat) = t_final.shape[1], grad_out.shape[1:]
-    hi, zero, one, half, log2_e = consts[2], consts[5], consts[6], consts[7], consts[8]
+    num_pix, (height, width), num_feat = t_final.shape[1], depth.shape[1:], feat.shape[2]
+    hi, zero, one, half, log2_e, eps = consts[2], consts[5], consts[6], consts[7], consts[8], consts[9]
     half_log2_e = half * log2_e
     s = start[i]
     end = s
@@ -232,8 +239,14 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
         composited[p] = last[i, p] if inside else s
         later[p] = zero
         in_image = inside and x < width and y < height
-        for c in range(num_feat):
-            g[c, p] = grad_out[cam, y, x, c] if in_image else zero
+        for c in range(num_feat - 2):
+            g[c, p] = g_rgb[cam, y, x, c] if in_image else zero
+        # depth = (sum w z) / max(alpha, eps): its gradient to the two sums (none through the clamp)
+        a = alpha[cam, y, x] if in_image else one
+        g_d = g_depth[cam, y, x] if in_image else zero
+        g[num_feat - 2, p] = g_d / max(a, eps)
+        g_a = g_alpha[cam, y, x] if in_image else zero
+        g[num_feat - 1, p] = g_a - g_d * depth[cam, y, x] / a if in_image and a >= eps else g_a
     for k in range(end - 1, s - 1, -1):
         n = gaussian[k]
         k32 = np.int32(k)
@@ -314,16 +327,18 @@ def _sum_lanes(lanes):
 @njit(parallel=True, nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
-                       t_final, last, grad_out, pair_grad):
-    """Per pair ``k``, from ``grad_out`` [C, H, W, F] (the gradient of ``composite_forward``'s image):
-    ``pair_grad[k]`` = dL/d(mean x, mean y, conic a, b, c, log opacity) and dL/df for the first F - 1 feature
-    channels (the last, the ones, has none); every row is written (``pair_grad`` may come uninitialised)."""
-    (num_tiles, num_pix), num_feat = t_final.shape, grad_out.shape[3]
+                       t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad):
+    """Per pair ``k``, from the gradients of ``composite_forward``'s colour, depth and alpha (and the depth and
+    alpha it gave): ``pair_grad[k]`` = dL/d(mean x, mean y, conic a, b, c, log opacity) and dL/df for the first
+    F - 1 feature channels (the last, the ones, has none); every row is written (``pair_grad`` may come
+    uninitialised)."""
+    (num_tiles, num_pix), num_feat = t_final.shape, feat.shape[2]
     dtype = means2d.dtype
     q = (num_pix + 3) // 4
     for i in prange(num_tiles):
         _tile_backward(np.int64(i), means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image,
-                       consts, t_final, last, grad_out, pair_grad, np.empty(4 * q, dtype), np.empty(4 * q, dtype),
+                       consts, t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad,
+                       np.empty(4 * q, dtype), np.empty(4 * q, dtype),
                        np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, dtype),
                        np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, np.int32),
                        np.empty((num_feat, 4 * q), dtype), np.empty((5 + num_feat, q), dtype))

@@ -1,6 +1,6 @@
 """The fused compositor (``fused.py``) as a torch autograd function: its inputs
 are the projected Gaussians (per camera: screen means, conics, camera z; per
-Gaussian: opacity, colour), its output the composited sums per pixel, and
+Gaussian: opacity, colour), its outputs the colour, depth and alpha images, and
 its backward hands their gradients to autograd, which carries them on
 through the projection to every Gaussian parameter and the camera."""
 
@@ -20,7 +20,7 @@ def _numpy(x: Tensor) -> np.ndarray:
 class _Fused(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means2d: Tensor, conics: Tensor, opacities: Tensor, colors: Tensor, depths: Tensor,
-                visible: Tensor, radii: Tensor, width: int, height: int, tile: int) -> Tensor:
+                visible: Tensor, radii: Tensor, width: int, height: int, tile: int) -> tuple[Tensor, Tensor, Tensor]:
         num_cams, num = depths.shape
         per_cam = colors.dim() == 3
         rgb = colors if per_cam else colors[None].expand(num_cams, -1, -1)
@@ -35,30 +35,35 @@ class _Fused(torch.autograd.Function):
                                                width, height, numba.get_num_threads())
         consts = fused.constants(dtype)
         num_tiles, num_pix = num_cams * tiles_x * tiles_y, tile * tile
-        out = np.empty((num_cams, height, width, feat.shape[-1]), dtype)
+        images = (np.empty((num_cams, height, width, rgb.shape[-1]), dtype), np.empty((num_cams, height, width), dtype),
+                  np.empty((num_cams, height, width), dtype))  # colour, depth, alpha
         t_final = np.empty((num_tiles, num_pix), dtype)
         last = np.empty((num_tiles, num_pix), np.int32)
         fused.composite_forward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
-                                gaussian, tile, tiles_x, tiles_x * tiles_y, width, height, consts, out, t_final, last)
-        ctx.arrays = (arrays, start, gaussian, consts, t_final, last, tile, tiles_x, tiles_x * tiles_y, per_cam)
+                                gaussian, tile, tiles_x, tiles_x * tiles_y, width, height, consts, *images, t_final,
+                                last)
+        ctx.arrays = (arrays, start, gaussian, consts, t_final, last, tile, tiles_x, tiles_x * tiles_y, per_cam,
+                      images[1], images[2])
         ctx.save_for_backward(opacities)
-        return torch.from_numpy(out)
+        return tuple(torch.from_numpy(image) for image in images)
 
     @staticmethod
     @torch.autograd.function.once_differentiable
-    def backward(ctx, grad_image: Tensor):
-        arrays, start, gaussian, consts, t_final, last, tile, tiles_x, per_image, per_cam = ctx.arrays
+    def backward(ctx, grad_rgb: Tensor | None, grad_depth: Tensor | None, grad_alpha: Tensor | None):
+        arrays, start, gaussian, consts, t_final, last, tile, tiles_x, per_image, per_cam, depth, alpha = ctx.arrays
         (opacities,) = ctx.saved_tensors
         dtype = arrays["means2d"].dtype
-        grad_out = _numpy(grad_image.to(opacities.dtype))
-        num_feat = grad_out.shape[-1]
+        num_cams, num, num_feat = arrays["feat"].shape
+        height, width = depth.shape[1:]
+        given = lambda g, shape: np.zeros(shape, dtype) if g is None else _numpy(g.to(opacities.dtype))  # noqa: E731
+        image_grads = (given(grad_rgb, (num_cams, height, width, num_feat - 2)), given(grad_depth, depth.shape),
+                       given(grad_alpha, alpha.shape))
         pair_grad = np.empty((len(gaussian), 5 + num_feat), dtype)
         fused.composite_backward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
-                                 gaussian, tile, tiles_x, per_image, consts, t_final, last, grad_out,
+                                 gaussian, tile, tiles_x, per_image, consts, t_final, last, *image_grads, depth, alpha,
                                  pair_grad)
-        shape = arrays["means2d"].shape[:2]
-        grads = (np.zeros((*shape, 2), dtype), np.zeros((*shape, 3), dtype), np.zeros(shape[1], dtype),
-                 np.zeros((*shape, num_feat - 1), dtype))
+        grads = (np.zeros((num_cams, num, 2), dtype), np.zeros((num_cams, num, 3), dtype), np.zeros(num, dtype),
+                 np.zeros((num_cams, num, num_feat - 1), dtype))
         fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)
         grad_means2d, grad_conics, grad_log_opacity, grad_feat = (torch.from_numpy(g) for g in grads)
         grad_colors = grad_feat[..., :-1] if per_cam else grad_feat[..., :-1].sum(0)
@@ -70,9 +75,9 @@ class _Fused(torch.autograd.Function):
 
 
 def composite_fused(proj: Projected, opacities: Tensor, colors: Tensor, width: int, height: int,
-                    tile: int = 8) -> Tensor:
-    """[C, H, W, D + 2]: per pixel, sum w colour, sum w z and sum w (alpha), front to back over the tiles'
-    lists, by the fused kernels (CPU tensors)."""
+                    tile: int = 8) -> tuple[Tensor, Tensor, Tensor]:
+    """Colour [C, H, W, D], expected depth and alpha [C, H, W] (sum w colour, sum w z / max(alpha, 1e-10), sum w),
+    front to back over the tiles' lists, by the fused kernels (CPU tensors)."""
     if proj.means2d.device.type != "cpu":
         raise ValueError(f"the fused compositor runs on CPU tensors, got {proj.means2d.device}")
     return _Fused.apply(proj.means2d, proj.conics, opacities, colors, proj.depths, proj.visible, proj.radii, width,

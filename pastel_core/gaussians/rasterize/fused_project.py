@@ -58,10 +58,10 @@ def _world_covariance(quats, scales, n, r, m, cov):
 
 @no_type_check
 @njit(inline="always", nogil=True)
-def _camera_quantities(means, cov, rot, trans, kp, c, n, width, height, mc, wc, covc):
+def _camera_quantities(means, cov, rot, trans, kp, limits, c, n, mc, wc, covc):
     """Per (camera, Gaussian): the camera-space centre ``mc``, its covariance ``covc`` (``wc``: scratch), and
     the clamp state and the Jacobian's entries."""
-    fx, fy, cx, cy = kp[c, 0], kp[c, 1], kp[c, 2], kp[c, 3]
+    fx, fy = kp[c, 0], kp[c, 1]
     for i in range(3):
         mc[i] = rot[c, i, 0] * means[n, 0] + rot[c, i, 1] * means[n, 1] + rot[c, i, 2] * means[n, 2] + trans[c, i]
     for i in range(3):  # W cov
@@ -72,9 +72,7 @@ def _camera_quantities(means, cov, rot, trans, kp, c, n, width, height, mc, wc, 
             covc[3 * i + j] = wc[3 * i] * rot[c, j, 0] + wc[3 * i + 1] * rot[c, j, 1] + wc[3 * i + 2] * rot[c, j, 2]
     z = mc[2]
     sz = z if z > 0 else 1.0
-    tan_x, tan_y = width / (2 * fx), height / (2 * fy)
-    lxn, lxp = (cx + 0.5) / fx + (FOV_CLAMP - 1) * tan_x, (width - cx - 0.5) / fx + (FOV_CLAMP - 1) * tan_x
-    lyn, lyp = (cy + 0.5) / fy + (FOV_CLAMP - 1) * tan_y, (height - cy - 0.5) / fy + (FOV_CLAMP - 1) * tan_y
+    lxn, lxp, lyn, lyp = limits[c, 0], limits[c, 1], limits[c, 2], limits[c, 3]
     ux, uy = mc[0] / sz, mc[1] / sz
     cux, cuy = min(max(ux, -lxn), lxp), min(max(uy, -lyn), lyp)
     inside_x, inside_y = -lxn <= ux <= lxp, -lyn <= uy <= lyp
@@ -82,6 +80,22 @@ def _camera_quantities(means, cov, rot, trans, kp, c, n, width, height, mc, wc, 
     j00, j02 = fx / sz, -fx * tx / (sz * sz)
     j11, j12 = fy / sz, -fy * ty / (sz * sz)
     return sz, tx, ty, inside_x, inside_y, j00, j02, j11, j12
+
+
+@no_type_check
+@njit(nogil=True, cache=True)
+def _clamp_limits(kp, width, height):
+    """Per camera, in float64: how far x / z and y / z may go left, right, up and down before the Jacobian is
+    clamped (gsplat's 1.3x the field of view)."""
+    limits = np.empty((kp.shape[0], 4))
+    for c in range(kp.shape[0]):
+        fx, fy, cx, cy = kp[c, 0], kp[c, 1], kp[c, 2], kp[c, 3]
+        tan_x, tan_y = width / (2 * fx), height / (2 * fy)
+        limits[c, 0] = (cx + 0.5) / fx + (FOV_CLAMP - 1) * tan_x
+        limits[c, 1] = (width - cx - 0.5) / fx + (FOV_CLAMP - 1) * tan_x
+        limits[c, 2] = (cy + 0.5) / fy + (FOV_CLAMP - 1) * tan_y
+        limits[c, 3] = (height - cy - 0.5) / fy + (FOV_CLAMP - 1) * tan_y
+    return limits
 
 
 @no_type_check
@@ -102,14 +116,15 @@ def project_forward(means, quats, scales, opacities, rot, trans, kp, width, heig
                     means2d, conics, depths, radii, visible):
     num_cams, num = depths.shape
     per_chunk = (num + CHUNKS - 1) // CHUNKS
+    limits = _clamp_limits(kp, width, height)
     for chunk in prange(CHUNKS):
-        _project_chunk(means, quats, scales, opacities, rot, trans, kp, width, height, near, far, eps2d,
+        _project_chunk(means, quats, scales, opacities, rot, trans, kp, limits, width, height, near, far, eps2d,
                        chunk * per_chunk, min(num, (chunk + 1) * per_chunk), means2d, conics, depths, radii, visible)
 
 
 @no_type_check
 @njit(nogil=True, cache=True)
-def _project_chunk(means, quats, scales, opacities, rot, trans, kp, width, height, near, far, eps2d, n0, n1,
+def _project_chunk(means, quats, scales, opacities, rot, trans, kp, limits, width, height, near, far, eps2d, n0, n1,
                    means2d, conics, depths, radii, visible):
     """Gaussians n0 .. n1 - 1 (one thread's; the helpers inline here, outside the parallel loop)."""
     num_cams = depths.shape[0]
@@ -119,8 +134,8 @@ def _project_chunk(means, quats, scales, opacities, rot, trans, kp, width, heigh
         o = opacities[n]
         extend = min(math.sqrt(2 * math.log(max(255.0 * o, 1.0))), EXTEND_MAX)
         for c in range(num_cams):
-            sz, _, _, _, _, j00, j02, j11, j12 = _camera_quantities(means, cov, rot, trans, kp, c, n, width, height,
-                                                                     mc, wc, covc)
+            sz, _, _, _, _, j00, j02, j11, j12 = _camera_quantities(means, cov, rot, trans, kp, limits, c, n, mc, wc,
+                                                                     covc)
             a, b, cc = _screen_covariance(covc, j00, j02, j11, j12, eps2d)
             det = a * cc - b * b
             sdet = det if det > 0 else 1.0
@@ -145,21 +160,22 @@ def project_backward(means, quats, scales, rot, trans, kp, width, height, eps2d,
     rotations and translations (``g_rot``: [CHUNKS, C, 3, 3], ``g_trans``: [CHUNKS, C, 3])."""
     num_cams, num = g_depths.shape
     per_chunk = (num + CHUNKS - 1) // CHUNKS
+    limits = _clamp_limits(kp, width, height)
     for chunk in prange(CHUNKS):  # the chunk as int64: one compile (fused.composite_forward)
-        _backward_chunk(means, quats, scales, rot, trans, kp, width, height, eps2d, g_means2d, g_conics, g_depths,
+        _backward_chunk(means, quats, scales, rot, trans, kp, limits, eps2d, g_means2d, g_conics, g_depths,
                         g_means, g_quats, g_scales, g_rot, g_trans, np.int64(chunk), chunk * per_chunk,
                         min(num, (chunk + 1) * per_chunk))
 
 
 @no_type_check
 @njit(nogil=True, cache=True)
-def _backward_chunk(means, quats, scales, rot, trans, kp, width, height, eps2d, g_means2d, g_conics, g_depths,
+def _backward_chunk(means, quats, scales, rot, trans, kp, limits, eps2d, g_means2d, g_conics, g_depths,
                     g_means, g_quats, g_scales, g_rot, g_trans, chunk, n0, n1):
     """Gaussians n0 .. n1 - 1 (one thread's; the helpers inline here, outside the parallel loop)."""
     num_cams = g_depths.shape[0]
     r, m, cov, mc, wc, covc = np.empty(9), np.empty(9), np.empty(9), np.empty(3), np.empty(9), np.empty(9)
     g_cov, g_mean, gj, g_covc = np.empty(9), np.empty(3), np.empty(6), np.empty(9)
-    g_j, g_mc, g_r = np.empty(6), np.empty(3), np.empty(9)
+    g_j, g_mc, g_r, g_t = np.empty(6), np.empty(3), np.empty(9), np.empty(9)
     for n in range(n0, n1):
         norm = _world_covariance(quats, scales, n, r, m, cov)
         g_cov[:] = 0  # dL / d cov (world), summed over the cameras
@@ -167,7 +183,7 @@ def _backward_chunk(means, quats, scales, rot, trans, kp, width, height, eps2d, 
         for c in range(num_cams):
             fx, fy = kp[c, 0], kp[c, 1]
             sz, tx, ty, in_x, in_y, j00, j02, j11, j12 = _camera_quantities(
-                means, cov, rot, trans, kp, c, n, width, height, mc, wc, covc)
+                means, cov, rot, trans, kp, limits, c, n, mc, wc, covc)
             a, b, cc = _screen_covariance(covc, j00, j02, j11, j12, eps2d)
             det = a * cc - b * b
             # conic -> screen covariance (a, b, c)
@@ -222,22 +238,19 @@ def _backward_chunk(means, quats, scales, rot, trans, kp, width, height, eps2d, 
             if mc[2] > 0:
                 g_mc[2] += g_sz
             g_mc[2] += g_depths[c, n]
-            # covc = W cov W^T; mc = W mean + t
+            # covc = W cov W^T: dL/dcov = W^T G_covc W, by way of T = G_covc W; mc = W mean + t
+            for p in range(3):
+                for k in range(3):
+                    g_t[3 * p + k] = (g_covc[3 * p] * rot[c, 0, k] + g_covc[3 * p + 1] * rot[c, 1, k]
+                                      + g_covc[3 * p + 2] * rot[c, 2, k])
             for i in range(3):
                 for k in range(3):
-                    acc = 0.0
-                    for p in range(3):
-                        for q in range(3):
-                            acc += rot[c, p, i] * g_covc[3 * p + q] * rot[c, q, k]
-                    g_cov[3 * i + k] += acc
+                    g_cov[3 * i + k] += rot[c, 0, i] * g_t[k] + rot[c, 1, i] * g_t[3 + k] + rot[c, 2, i] * g_t[6 + k]
                 g_mean[i] += rot[c, 0, i] * g_mc[0] + rot[c, 1, i] * g_mc[1] + rot[c, 2, i] * g_mc[2]
-            # dL/dW = 2 G_covc W cov (G_covc symmetric) + g_mc mean^T
+            # dL/dW = 2 G_covc (W cov) + g_mc mean^T (G_covc symmetric; W cov is wc, from _camera_quantities)
             for i in range(3):
                 for k in range(3):
-                    acc = 0.0
-                    for p in range(3):
-                        wcov = rot[c, p, 0] * cov[k] + rot[c, p, 1] * cov[3 + k] + rot[c, p, 2] * cov[6 + k]
-                        acc += g_covc[3 * i + p] * wcov
+                    acc = g_covc[3 * i] * wc[k] + g_covc[3 * i + 1] * wc[3 + k] + g_covc[3 * i + 2] * wc[6 + k]
                     g_rot[chunk, c, i, k] += 2 * acc + g_mc[i] * means[n, k]
                 g_trans[chunk, c, i] += g_mc[i]
         for i in range(3):

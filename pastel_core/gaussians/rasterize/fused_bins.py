@@ -106,14 +106,24 @@ def _tile_box(means2d, radii, cam, g, tile, width, height):
     return int(x0) // tile, int(x1) // tile, int(y0) // tile, int(y1) // tile
 
 
+@njit(inline="always", nogil=True)
+@no_type_check
+def _next_entry(cam, j, num_order):
+    """The (camera, position) after (cam, j) in the flattened ``order``."""
+    return (cam + 1, 0) if j + 1 == num_order else (cam, j + 1)
+
+
 @njit(nogil=True, cache=True, error_model="numpy")
 @no_type_check
 def _box_pairs(order, means2d, radii, tile, width, height, lo, hi):
-    """How many tiles the boxes of the entries ``lo:hi`` of the flattened ``order`` cover (a bound)."""
+    """How many tiles the boxes of the entries ``lo:hi`` of the flattened ``order`` cover (a bound). The entries'
+    camera and position are stepped, not divided out: two integer divisions an entry took as long as the rest."""
     num_order = order.shape[1]
     total = 0
-    for f in range(lo, hi):
-        cam, j = f // num_order, f % num_order
+    cam_next, j_next = lo // num_order, lo % num_order
+    for _ in range(lo, hi):
+        cam, j = cam_next, j_next
+        cam_next, j_next = _next_entry(cam, j, num_order)
         g = order[cam, j]
         if g >= 0:
             tx0, tx1, ty0, ty1 = _tile_box(means2d, radii, cam, g, tile, width, height)
@@ -130,8 +140,10 @@ def _bin_chunk(order, means2d, radii, conics, log_opacity, tile, tiles_x, tiles_
     num_order = order.shape[1]
     per_image = tiles_x * tiles_y
     n = 0
-    for f in range(lo, hi):
-        cam, j = f // num_order, f % num_order
+    cam_next, j_next = lo // num_order, lo % num_order
+    for _ in range(lo, hi):
+        cam, j = cam_next, j_next
+        cam_next, j_next = _next_entry(cam, j, num_order)
         g = order[cam, j]
         if g < 0:
             continue

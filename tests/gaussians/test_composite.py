@@ -196,7 +196,8 @@ def test_gradcheck_through_rasterize_with_the_fused_backend():
 
 def test_the_float32_exponential_of_the_kernels():
     """``exp2_lanes`` (a polynomial in float32, so that it vectorises) against libm over the range the
-    compositor evaluates, log2(1/255) - log2(e) .. 0 (about one ulp), and numpy's own in float64."""
+    compositor evaluates, log2(1/255) - log2(e) .. 0 (within two of float32's ulps at 1), and numpy's own in
+    float64."""
     import numba
     import numpy as np
 
@@ -211,7 +212,7 @@ def test_the_float32_exponential_of_the_kernels():
 
     x = np.linspace((LOG_ALPHA_MIN - 1) * LOG2_E, 0.0, 100001)
     exact = np.exp2(x.astype(np.float32).astype(np.float64))
-    assert np.max(np.abs(apply(x.astype(np.float32)) / exact - 1)) < 1.5e-7  # float32's ulp: 6e-8 to 1.2e-7
+    assert np.max(np.abs(apply(x.astype(np.float32)) / exact - 1)) < 2 * 2.0**-23  # float32's ulp at 1: 1.2e-7
     assert np.max(np.abs(apply(x) / np.exp2(x) - 1)) < 1e-15
 
 

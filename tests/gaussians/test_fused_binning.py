@@ -110,7 +110,8 @@ def _composite(arrays, start, gaussian):
     rng = np.random.default_rng(0)
     image_grads = [rng.standard_normal(image.shape).astype(np.float32) for image in images]
     pair_grad = np.zeros((len(gaussian), 5 + num_feat), np.float32)
-    fused.composite_backward(*common, consts, t_final, last, *image_grads, images[1], images[2], pair_grad)
+    fused.composite_backward(*common, consts, t_final, last, *image_grads, images[1], images[2], pair_grad,
+                             fused.feature_tuple(num_feat))
     grads = (np.zeros((num_cams, num, 2), np.float32), np.zeros((num_cams, num, 3), np.float32),
              np.zeros(num, np.float32), np.zeros((num_cams, num, num_feat - 1), np.float32))
     fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)

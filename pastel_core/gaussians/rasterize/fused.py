@@ -91,17 +91,21 @@ def exp2_lanes(x):  # pragma: no cover - replaced by the overload inside kernels
 @no_type_check
 def _exp2_lanes(x):
     if isinstance(x, numba.types.Float) and x.bitwidth == 32:
-        c = [np.float32(math.log(2.0) ** k / math.factorial(k)) for k in range(8)]
-        c0, c1, c2, c3, c4, c5, c6, c7 = c
+        # 2^r on [-1/2, 1/2] by a degree-5 polynomial: 1 exactly, then each coefficient fitted to the relative
+        # error (least squares reweighted towards minimax, at Chebyshev nodes) and rounded to float32 before the
+        # next is fitted. Its error there, evaluated in float32: 1.5e-7, under two of float32's ulps at 1; the
+        # degree-7 Taylor polynomial it replaces was 7e-8 and took 5-8% longer in each compositing kernel.
+        c0, c1, c2, c3, c4, c5 = (np.float32(c) for c in (1.0, 0.6931470036506653, 0.24022245407104492,
+                                                          0.055507078766822815, 0.009671361185610294,
+                                                          0.0013270896160975099))
 
         @no_type_check
         def exp2_32(x):
-            # x = n + r with n = round(x) in [-9, 0] and |r| <= 1/2 exact; 2^r = exp(r ln2) by its degree-7
-            # Taylor polynomial (5e-9 relative there, Horner with fused multiply-adds); 2^n written into the
-            # exponent field (an exact scaling). About 1 ulp.
+            # x = n + r with n = round(x) in [-9, 0] and |r| <= 1/2 exact; 2^r by the polynomial (Horner with
+            # fused multiply-adds); 2^n written into the exponent field (an exact scaling).
             n = np.floor(x + np.float32(0.5))
             r = x - n
-            p = _fma(_fma(_fma(_fma(_fma(_fma(_fma(c7, r, c6), r, c5), r, c4), r, c3), r, c2), r, c1), r, c0)
+            p = _fma(_fma(_fma(_fma(_fma(c5, r, c4), r, c3), r, c2), r, c1), r, c0)
             return p * _pow2_of_integral(n)
         return exp2_32
     return no_type_check(lambda x: np.exp2(x))
@@ -214,11 +218,11 @@ def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile,
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
-                   t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad, px, py, trans, later, g_dot_f,
-                   grad_e, weight, composited, g, lanes):
+                   t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad, px, py, trans, later, grad_e,
+                   weight, composited, g, lanes, features, f_pair):
     """Tile ``i`` of ``composite_backward``. Scratch: per pixel (padded to ``4 q``, ``q = lanes.shape[1]``; the
     padding composites nothing, so adds exact zeros) and ``lanes`` [6 + F - 1, q], the per-lane partial sums."""
-    num_pix, (height, width), num_feat = t_final.shape[1], depth.shape[1:], feat.shape[2]
+    num_pix, (height, width), num_feat = t_final.shape[1], depth.shape[1:], len(features)  # known at compile time
     hi, zero, one, half, log2_e, eps = consts[2], consts[5], consts[6], consts[7], consts[8], consts[9]
     half_log2_e = half * log2_e
     s = start[i]
@@ -253,13 +257,12 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
         mx, my, log_o = means2d[cam, n, 0], means2d[cam, n, 1], log_opacity[n] * log2_e
         ca, cb, cc = conics[cam, n, 0], conics[cam, n, 1], conics[cam, n, 2]
         ha, cb2, hc = ca * half_log2_e, cb * log2_e, cc * half_log2_e  # the exponent in base 2
-        for p in range(4 * q):
-            g_dot_f[p] = zero
         for c in range(num_feat):
-            fc = feat[cam, n, c]
-            for p in range(4 * q):
-                g_dot_f[p] += g[c, p] * fc
+            f_pair[c] = feat[cam, n, c]
         for p in range(4 * q):
+            g_dot_f = zero
+            for c in range(num_feat):  # unrolled: its count is a constant of the compiled kernel
+                g_dot_f += g[c, p] * f_pair[c]
             dx, dy = px[p] - mx, py[p] - my
             log_a = log_o - (ha * dx * dx + hc * dy * dy + cb2 * dx * dy)
             a = _alpha(log_a, consts)  # evaluated everywhere, then masked: a conditional load would not vectorise
@@ -268,10 +271,10 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
             t_before = trans[p] / one_minus
             w = a * t_before
             # dL/dE = alpha dL/dalpha = w (g . f) - later alpha / (1 - alpha); none through the clamp
-            de = w * g_dot_f[p] - later[p] * a / one_minus
+            de = w * g_dot_f - later[p] * a / one_minus
             grad_e[p] = de if log_a < hi else zero
             weight[p] = w
-            later[p] += w * g_dot_f[p]
+            later[p] += w * g_dot_f
             trans[p] = t_before
         # E = log o - (a dx^2 / 2 + c dy^2 / 2 + b dx dy), dx = pixel x - mean x. The sums over the pixels, in a
         # fixed order that vectorises without reassociation: lane j adds pixels j, j + q, j + 2q, j + 3q
@@ -327,21 +330,29 @@ def _sum_lanes(lanes):
 @njit(parallel=True, nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 @no_type_check
 def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
-                       t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad):
+                       t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad, features):
     """Per pair ``k``, from the gradients of ``composite_forward``'s colour, depth and alpha (and the depth and
     alpha it gave): ``pair_grad[k]`` = dL/d(mean x, mean y, conic a, b, c, log opacity) and dL/df for the first
     F - 1 feature channels (the last, the ones, has none); every row is written (``pair_grad`` may come
-    uninitialised)."""
+    uninitialised). ``features``: F zeros (``feature_tuple``), whose length makes the feature count a constant
+    of the compiled kernel (one compile per count): the sum g . f then unrolls inside the vectorised pixel loop,
+    7% faster than a loop over the features around it."""
     (num_tiles, num_pix), num_feat = t_final.shape, feat.shape[2]
     dtype = means2d.dtype
     q = (num_pix + 3) // 4
     for i in prange(num_tiles):
         _tile_backward(np.int64(i), means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image,
                        consts, t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad,
-                       np.empty(4 * q, dtype), np.empty(4 * q, dtype),
                        np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, dtype),
-                       np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, np.int32),
-                       np.empty((num_feat, 4 * q), dtype), np.empty((5 + num_feat, q), dtype))
+                       np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, dtype),
+                       np.empty(4 * q, np.int32), np.empty((num_feat, 4 * q), dtype),
+                       np.empty((5 + num_feat, q), dtype), features,
+                       np.empty(num_feat, dtype))
+
+
+def feature_tuple(num_feat: int) -> tuple:
+    """``composite_backward``'s ``features`` argument for ``num_feat`` feature channels."""
+    return (0,) * num_feat
 
 
 @njit(nogil=True, cache=True)

@@ -61,7 +61,7 @@ class _Fused(torch.autograd.Function):
         pair_grad = np.empty((len(gaussian), 5 + num_feat), dtype)
         fused.composite_backward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
                                  gaussian, tile, tiles_x, per_image, consts, t_final, last, *image_grads, depth, alpha,
-                                 pair_grad)
+                                 pair_grad, fused.feature_tuple(num_feat))
         grads = (np.zeros((num_cams, num, 2), dtype), np.zeros((num_cams, num, 3), dtype), np.zeros(num, dtype),
                  np.zeros((num_cams, num, num_feat - 1), dtype))
         fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)

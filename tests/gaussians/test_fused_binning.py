@@ -112,9 +112,8 @@ def _composite(arrays, start, gaussian):
     pair_grad = np.zeros((len(gaussian), 5 + num_feat), np.float32)
     fused.composite_backward(*common, consts, t_final, last, *image_grads, images[1], images[2], pair_grad,
                              fused.feature_tuple(num_feat))
-    grads = (np.zeros((num_cams, num, 2), np.float32), np.zeros((num_cams, num, 3), np.float32),
-             np.zeros(num, np.float32), np.zeros((num_cams, num, num_feat - 1), np.float32))
-    fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)
+    grads = np.zeros((num_cams, num, 5 + num_feat), np.float32)
+    fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, grads)
     return images, t_final, grads
 
 
@@ -124,8 +123,7 @@ def test_culling_changes_no_bit_of_the_images_or_the_gradients(projected):
     boxes = _composite(arrays, *_bin(arrays, _uncull(arrays)))
     assert all(np.array_equal(mine, theirs) for mine, theirs in zip(culled[0], boxes[0], strict=True))
     assert np.array_equal(culled[1], boxes[1])
-    for mine, theirs in zip(culled[2], boxes[2], strict=True):
-        assert np.array_equal(mine, theirs)
+    assert np.array_equal(culled[2], boxes[2])
 
 
 def test_the_lists_do_not_depend_on_the_number_of_chunks(projected):

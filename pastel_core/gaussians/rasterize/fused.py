@@ -357,19 +357,13 @@ def feature_tuple(num_feat: int) -> tuple:
 
 @njit(nogil=True, cache=True)
 @no_type_check
-def scatter_pair_grads(pair_grad, start, gaussian, per_image, grad_means2d, grad_conics, grad_log_opacity,
-                       grad_feat):
-    """Sums the pairs' gradients into their Gaussians', pair by pair in order (deterministic)."""
-    num_tiles = len(start) - 1
+def scatter_pair_grads(pair_grad, start, gaussian, per_image, out):
+    """Sums the pairs' gradients into their Gaussians' ``out`` [C, N, 5 + F] (the columns of ``pair_grad``, per
+    camera), pair by pair in order (deterministic). One contiguous row a pair: a third faster than four arrays."""
+    num_tiles, cols = len(start) - 1, out.shape[2]
     for i in range(num_tiles):
         cam = i // per_image
         for k in range(start[i], start[i + 1]):
             n = gaussian[k]
-            grad_means2d[cam, n, 0] += pair_grad[k, 0]
-            grad_means2d[cam, n, 1] += pair_grad[k, 1]
-            grad_conics[cam, n, 0] += pair_grad[k, 2]
-            grad_conics[cam, n, 1] += pair_grad[k, 3]
-            grad_conics[cam, n, 2] += pair_grad[k, 4]
-            grad_log_opacity[n] += pair_grad[k, 5]
-            for c in range(grad_feat.shape[2]):
-                grad_feat[cam, n, c] += pair_grad[k, 6 + c]
+            for c in range(cols):
+                out[cam, n, c] += pair_grad[k, c]

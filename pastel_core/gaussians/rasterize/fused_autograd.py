@@ -62,10 +62,11 @@ class _Fused(torch.autograd.Function):
         fused.composite_backward(arrays["means2d"], arrays["conics"], arrays["log_opacity"], arrays["feat"], start,
                                  gaussian, tile, tiles_x, per_image, consts, t_final, last, *image_grads, depth, alpha,
                                  pair_grad, fused.feature_tuple(num_feat))
-        grads = (np.zeros((num_cams, num, 2), dtype), np.zeros((num_cams, num, 3), dtype), np.zeros(num, dtype),
-                 np.zeros((num_cams, num, num_feat - 1), dtype))
-        fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, *grads)
-        grad_means2d, grad_conics, grad_log_opacity, grad_feat = (torch.from_numpy(g) for g in grads)
+        grads = np.zeros((num_cams, num, pair_grad.shape[1]), dtype)  # means2d, conics, log opacity, features
+        fused.scatter_pair_grads(pair_grad, start, gaussian, per_image, grads)
+        grads = torch.from_numpy(grads)
+        grad_means2d, grad_conics, grad_feat = grads[..., :2], grads[..., 2:5], grads[..., 6:]
+        grad_log_opacity = grads[..., 5].sum(0)
         grad_colors = grad_feat[..., :-1] if per_cam else grad_feat[..., :-1].sum(0)
         # dL/do = dL/dlog(o) / o, only where some pair was composited (a Gaussian of opacity 0 has none, and
         # its 0 / 0 would be NaN)

@@ -47,8 +47,9 @@ LOG2_E = 1.0 / math.log(2.0)
 DEPTH_ALPHA_MIN = 1e-10  # depth = sum w z / max(alpha, this), as the other backends' ``clamp_min``
 # No fast-math flags: with reassociation or FMA contraction allowed, the code Numba compiles in a process and
 # the code it loads from its cache gave different roundings (a resumed run would then differ from an
-# uninterrupted one); IEEE arithmetic makes every build compute the same bits. The exponential's fused
-# multiply-adds are written out (``_fma``), so every build fuses the same ones. The pixel loops still vectorise
+# uninterrupted one); IEEE arithmetic makes every build compute the same bits. The fused multiply-adds (the
+# exponential's, and the backward's g . f and suffix sum) are written out (``_fma``), so every build fuses the
+# same ones. The pixel loops still vectorise
 # (they carry no dependence from pixel to pixel); the sums over a tile's pixels in the backward do not.
 _FAST = False
 _ALIVE_CHECK = 16  # Gaussians between checks whether a tile's pixels have all stopped
@@ -262,7 +263,7 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
         for p in range(4 * q):
             g_dot_f = zero
             for c in range(num_feat):  # unrolled: its count is a constant of the compiled kernel
-                g_dot_f += g[c, p] * f_pair[c]
+                g_dot_f = _fma(g[c, p], f_pair[c], g_dot_f)
             dx, dy = px[p] - mx, py[p] - my
             log_a = log_o - (ha * dx * dx + hc * dy * dy + cb2 * dx * dy)
             a = _alpha(log_a, consts)  # evaluated everywhere, then masked: a conditional load would not vectorise
@@ -271,10 +272,10 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
             t_before = trans[p] / one_minus
             w = a * t_before
             # dL/dE = alpha dL/dalpha = w (g . f) - later alpha / (1 - alpha); none through the clamp
-            de = w * g_dot_f - later[p] * a / one_minus
+            de = _fma(w, g_dot_f, -(later[p] * a / one_minus))
             grad_e[p] = de if log_a < hi else zero
             weight[p] = w
-            later[p] += w * g_dot_f
+            later[p] = _fma(w, g_dot_f, later[p])
             trans[p] = t_before
         # E = log o - (a dx^2 / 2 + c dy^2 / 2 + b dx dy), dx = pixel x - mean x. The sums over the pixels, in a
         # fixed order that vectorises without reassociation: lane j adds pixels j, j + q, j + 2q, j + 3q

@@ -284,6 +284,18 @@ def _numpy(x: Tensor) -> np.ndarray:
     return x.detach().contiguous().numpy()
 
 
+@no_type_check
+@njit(nogil=True, cache=True)
+def _zero_quaternion(quats):
+    """Whether some quaternion's squared norm, as the kernels compute it, is 0 (100 us in torch ops at 10k
+    Gaussians, a twentieth of the projection)."""
+    for n in range(quats.shape[0]):
+        qw, qx, qy, qz = quats[n, 0], quats[n, 1], quats[n, 2], quats[n, 3]
+        if qw * qw + qx * qx + qy * qy + qz * qz == 0:
+            return True
+    return False
+
+
 class _Project(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means, quats, scales, cam_from_world, K, opacities, width, height, near, far, eps2d):
@@ -325,7 +337,7 @@ def project_fused(means: Tensor, quats_wxyz: Tensor, scales: Tensor, opacities: 
                   eps2d: float = 0.3) -> Projected:
     """``project_gaussians(means, covariance(quats, scales), ...)`` by the fused kernels (CPU tensors; the
     intrinsics get no gradient)."""
-    if bool((quats_wxyz.detach().norm(dim=-1) == 0).any()):
+    if _zero_quaternion(_numpy(quats_wxyz)):
         raise ConventionError("zero quaternion has no rotation")
     means2d, conics, depths, radii, visible = _Project.apply(means, quats_wxyz, scales, cam_from_world, K.detach(),
                                                              opacities.detach(), width, height, near, far, eps2d)

@@ -49,8 +49,8 @@ DEPTH_ALPHA_MIN = 1e-10  # depth = sum w z / max(alpha, this), as the other back
 # the code it loads from its cache gave different roundings (a resumed run would then differ from an
 # uninterrupted one); IEEE arithmetic makes every build compute the same bits. The fused multiply-adds (the
 # exponential's, and the backward's g . f and suffix sum) are written out (``_fma``), so every build fuses the
-# same ones. The pixel loops still vectorise
-# (they carry no dependence from pixel to pixel); the sums over a tile's pixels in the backward do not.
+# same ones. The pixel loops still vectorise (they carry no dependence from pixel to pixel); the sums over a
+# tile's pixels in the backward do not.
 _FAST = False
 _ALIVE_CHECK = 16  # Gaussians between checks whether a tile's pixels have all stopped
 
@@ -211,9 +211,9 @@ def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile,
         # loop it builds, and the tile kernel would compile for both (its first compile took twice as long).
         _tile_forward(np.int64(i), means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image,
                       width, height, consts, rgb, depth, alpha, t_final, last, np.empty(num_pix, dtype),
-                      np.empty(num_pix, dtype),
                       np.empty(num_pix, dtype), np.empty(num_pix, dtype), np.empty(num_pix, dtype),
-                      np.empty((num_feat, num_pix), dtype), np.empty(num_pix, dtype), np.empty(num_pix, dtype))
+                      np.empty(num_pix, dtype), np.empty((num_feat, num_pix), dtype), np.empty(num_pix, dtype),
+                      np.empty(num_pix, dtype))
 
 
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
@@ -222,7 +222,8 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
                    t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad, px, py, trans, later, grad_e,
                    weight, composited, g, lanes, features, f_pair):
     """Tile ``i`` of ``composite_backward``. Scratch: per pixel (padded to ``4 q``, ``q = lanes.shape[1]``; the
-    padding composites nothing, so adds exact zeros) and ``lanes`` [6 + F - 1, q], the per-lane partial sums."""
+    padding composites nothing, so adds exact zeros), ``lanes`` [6 + F - 1, q], the per-lane partial sums, and
+    ``f_pair`` [F], the current pair's features; ``features`` is ``composite_backward``'s."""
     num_pix, (height, width), num_feat = t_final.shape[1], depth.shape[1:], len(features)  # known at compile time
     hi, zero, one, half, log2_e, eps = consts[2], consts[5], consts[6], consts[7], consts[8], consts[9]
     half_log2_e = half * log2_e

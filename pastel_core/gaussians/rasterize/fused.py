@@ -153,11 +153,15 @@ def _tile_forward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, 
         ha0, cb0, hc0 = conics[cam, g0, 0] * half_log2_e, conics[cam, g0, 1] * log2_e, conics[cam, g0, 2] * half_log2_e
         mx1, my1, log_o1 = means2d[cam, g1, 0], means2d[cam, g1, 1], log_opacity[g1] * log2_e
         ha1, cb1, hc1 = conics[cam, g1, 0] * half_log2_e, conics[cam, g1, 1] * log2_e, conics[cam, g1, 2] * half_log2_e
+        # The alphas first, into the weights' arrays, then the compositing: two loops with fewer live constants
+        # each than one (the exponential's and the compositing's spilled from the vector registers).
         for p in range(num_pix):
             dx0, dy0 = px[p] - mx0, py[p] - my0
-            a0 = _alpha(log_o0 - (ha0 * dx0 * dx0 + hc0 * dy0 * dy0 + cb0 * dx0 * dy0), consts)
+            weight0[p] = _alpha(log_o0 - (ha0 * dx0 * dx0 + hc0 * dy0 * dy0 + cb0 * dx0 * dy0), consts)
             dx1, dy1 = px[p] - mx1, py[p] - my1
-            a1 = _alpha(log_o1 - (ha1 * dx1 * dx1 + hc1 * dy1 * dy1 + cb1 * dx1 * dy1), consts)
+            weight1[p] = _alpha(log_o1 - (ha1 * dx1 * dx1 + hc1 * dy1 * dy1 + cb1 * dx1 * dy1), consts)
+        for p in range(num_pix):
+            a0, a1 = weight0[p], weight1[p]
             # Masked by arithmetic, every store unconditional: "x if take else x[p]" compiles to masked stores
             # (vmaskmovps), which cost AMD's CPUs more than the rest of the loop (the kernel took 2.4x as
             # long). Multiplying by on = 1 or 0 gives the same bits as the selects: t (1 - a 1) = t (1 - a).
@@ -220,10 +224,11 @@ def composite_forward(means2d, conics, log_opacity, feat, start, gaussian, tile,
 @no_type_check
 def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile, tiles_x, per_image, consts,
                    t_final, last, g_rgb, g_depth, g_alpha, depth, alpha, pair_grad, px, py, trans, later, grad_e,
-                   weight, composited, g, lanes, features, f_pair):
+                   weight, composited, g, lanes, features, f_pair, alpha_pair):
     """Tile ``i`` of ``composite_backward``. Scratch: per pixel (padded to ``4 q``, ``q = lanes.shape[1]``; the
     padding composites nothing, so adds exact zeros), ``lanes`` [6 + F - 1, q], the per-lane partial sums, and
-    ``f_pair`` [F], the current pair's features; ``features`` is ``composite_backward``'s."""
+    ``f_pair`` [F] and ``alpha_pair`` [4 q], the current pair's features and alphas; ``features`` is
+    ``composite_backward``'s."""
     num_pix, (height, width), num_feat = t_final.shape[1], depth.shape[1:], len(features)  # known at compile time
     hi, zero, one, half, log2_e, eps = consts[2], consts[5], consts[6], consts[7], consts[8], consts[9]
     half_log2_e = half * log2_e
@@ -261,20 +266,26 @@ def _tile_backward(i, means2d, conics, log_opacity, feat, start, gaussian, tile,
         ha, cb2, hc = ca * half_log2_e, cb * log2_e, cc * half_log2_e  # the exponent in base 2
         for c in range(num_feat):
             f_pair[c] = feat[cam, n, c]
+        # The alphas first (evaluated everywhere, then masked: a conditional load would not vectorise), then the
+        # gradients: two loops with fewer live constants each than one, 9% faster. ``grad_e`` holds whether
+        # alpha was below the clamp until the second loop writes the gradient.
+        for p in range(4 * q):
+            dx, dy = px[p] - mx, py[p] - my
+            log_a = log_o - (ha * dx * dx + hc * dy * dy + cb2 * dx * dy)
+            a = _alpha(log_a, consts)
+            alpha_pair[p] = a if k32 < composited[p] else zero
+            grad_e[p] = one if log_a < hi else zero
         for p in range(4 * q):
             g_dot_f = zero
             for c in range(num_feat):  # unrolled: its count is a constant of the compiled kernel
                 g_dot_f = _fma(g[c, p], f_pair[c], g_dot_f)
-            dx, dy = px[p] - mx, py[p] - my
-            log_a = log_o - (ha * dx * dx + hc * dy * dy + cb2 * dx * dy)
-            a = _alpha(log_a, consts)  # evaluated everywhere, then masked: a conditional load would not vectorise
-            a = a if k32 < composited[p] else zero
+            a = alpha_pair[p]
             one_minus = one - a
             t_before = trans[p] / one_minus
             w = a * t_before
             # dL/dE = alpha dL/dalpha = w (g . f) - later alpha / (1 - alpha); none through the clamp
             de = _fma(w, g_dot_f, -(later[p] * a / one_minus))
-            grad_e[p] = de if log_a < hi else zero
+            grad_e[p] = de if grad_e[p] > zero else zero
             weight[p] = w
             later[p] = _fma(w, g_dot_f, later[p])
             trans[p] = t_before
@@ -348,8 +359,8 @@ def composite_backward(means2d, conics, log_opacity, feat, start, gaussian, tile
                        np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, dtype),
                        np.empty(4 * q, dtype), np.empty(4 * q, dtype), np.empty(4 * q, dtype),
                        np.empty(4 * q, np.int32), np.empty((num_feat, 4 * q), dtype),
-                       np.empty((5 + num_feat, q), dtype), features,
-                       np.empty(num_feat, dtype))
+                       np.empty((5 + num_feat, q), dtype), features, np.empty(num_feat, dtype),
+                       np.empty(4 * q, dtype))
 
 
 def feature_tuple(num_feat: int) -> tuple:

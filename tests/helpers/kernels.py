@@ -22,24 +22,25 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _rasterizer() -> None:
     """The fused projection, binning, compositing and scatter, forward and backward, in float32 (the fit) and
-    float64 (the exactness tests)."""
+    float64 (the exactness tests). The compositor's backward compiles once per number of colour channels: 3
+    (renders), 4 (the fit's colour and dynamic flag) and 1 (the refinement's guard)."""
     import torch
 
     from pastel_core.gaussians.rasterize import rasterize
     from pastel_core.geometry.camera import intrinsics_matrix
 
-    for dtype in (torch.float32, torch.float64):
+    for dtype, channels in ((torch.float32, 3), (torch.float32, 4), (torch.float32, 1), (torch.float64, 3)):
         gen = torch.Generator().manual_seed(0)
         means = (torch.randn(60, 3, generator=gen, dtype=dtype) * 0.5).requires_grad_()
         quats = torch.randn(60, 4, generator=gen, dtype=dtype).requires_grad_()
         scales = torch.full((60, 3), 0.1, dtype=dtype).requires_grad_()
         opacities = torch.full((60,), 0.7, dtype=dtype).requires_grad_()
-        colours = torch.rand(60, 3, generator=gen, dtype=dtype).requires_grad_()
+        colours = torch.rand(60, channels, generator=gen, dtype=dtype).requires_grad_()
         cam = torch.eye(4, dtype=dtype).repeat(2, 1, 1)
         cam[:, 2, 3] = torch.tensor([3.0, 3.5], dtype=dtype)
         K = intrinsics_matrix(30.0, 30.0, 15.5, 11.5).to(dtype).expand(2, 3, 3)
         out = rasterize(means, quats, scales, opacities, colours, cam.requires_grad_(), K, 32, 24,
-                        background=torch.ones(3, dtype=dtype), backend="fused")
+                        background=torch.ones(channels, dtype=dtype), backend="fused")
         (out.rgb.sum() + out.depth.sum() + out.alpha.sum()).backward()
 
 

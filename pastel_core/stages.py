@@ -23,6 +23,7 @@ what, or a path whose files enter the key by content instead.
 import ast
 import functools
 import hashlib
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -117,12 +118,18 @@ def _code_of_file(path: Path) -> bytes:
 
 
 _DOCUMENTED = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
+# CPython 3.11's AST constructor counts its recursion depth per interpreter, not per thread: when a finaliser run
+# by the garbage collector mid-parse lets another thread parse too, one of them raises a spurious "SystemError:
+# AST constructor recursion depth mismatch" (python/cpython#106905). A dataset job on the thread runner
+# computes several scenes' cache keys at once, so the parses take turns.
+_PARSE_LOCK = threading.Lock()
 
 
 def code_of(source: bytes) -> bytes:
     """A module's code as its cache key sees it: the syntax tree without docstrings (``ast.dump``: no
     comments, no layout, no line numbers)."""
-    tree = ast.parse(source)
+    with _PARSE_LOCK:
+        tree = ast.parse(source)
     for node in ast.walk(tree):
         if (isinstance(node, _DOCUMENTED) and node.body and isinstance(node.body[0], ast.Expr)
                 and isinstance(node.body[0].value, ast.Constant) and isinstance(node.body[0].value.value, str)):

@@ -111,6 +111,54 @@ def test_documentation_edits_keep_the_code_version_and_code_edits_change_it():
     assert code_of(only_a_docstring) == code_of(b"def f():\n    pass\n")
 
 
+def test_code_versions_computed_in_four_threads_at_once():
+    """A dataset job on the thread runner computes several scenes' cache keys at once. CPython 3.11's parser
+    is not safe in two threads at once: with the garbage collector running finalisers mid-parse (as it does in
+    a job), unguarded parses of the project's sources in four threads raised "SystemError: AST constructor
+    recursion depth mismatch" in the first round; ``code_of`` makes them take turns."""
+    import gc
+    import sys
+    import threading
+    from pathlib import Path
+
+    import pastel_core
+    from pastel_core.stages import code_of
+
+    class Finalised:  # cyclic garbage whose finaliser runs Python code, so the collector lets threads switch
+        def __init__(self):
+            self.me = self
+
+        def __del__(self):
+            sum(range(50))
+
+    sources = [p.read_bytes() for p in sorted(Path(pastel_core.__file__).parent.rglob("*.py"))]
+    expected = [code_of(s) for s in sources]
+    failures = []
+
+    def parse_all():
+        try:
+            for source, code in zip(sources, expected, strict=True):
+                for _ in range(200):
+                    Finalised()
+                assert code_of(source) == code
+        except Exception as error:  # noqa: BLE001 - collected and asserted below
+            failures.append(repr(error))
+
+    interval, thresholds = sys.getswitchinterval(), gc.get_threshold()
+    sys.setswitchinterval(1e-6)
+    gc.set_threshold(50, 5, 5)
+    try:
+        threads = [threading.Thread(target=parse_all) for _ in range(4)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    finally:
+        sys.setswitchinterval(interval)
+        gc.set_threshold(*thresholds)
+    assert failures == []
+
+
 def test_one_stage_under_two_rasterizers_on_one_store_is_two_computations(tiny_expanded, tmp_path, prefect_harness):
     """The fit on one store with the fused kernels (what ``auto`` is on a CPU) and with the torch reference
     (standing in for gsplat, what ``auto`` is on a GPU): the second is computed, not taken from the first;

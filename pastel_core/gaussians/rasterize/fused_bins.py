@@ -117,7 +117,7 @@ def _next_entry(cam, j, num_order):
 @no_type_check
 def _box_pairs(order, means2d, radii, tile, width, height, lo, hi):
     """How many tiles the boxes of the entries ``lo:hi`` of the flattened ``order`` cover (a bound). The entries'
-    camera and position are stepped, not divided out: two integer divisions an entry took as long as the rest."""
+    camera and position are stepped, not divided out (two integer divisions an entry: a fifth of this pass)."""
     num_order = order.shape[1]
     total = 0
     cam_next, j_next = lo // num_order, lo % num_order
